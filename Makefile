@@ -1,0 +1,33 @@
+# Two entry points: `make demo` and `make test`. Both create .venv when needed and are idempotent.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+DEMO_OUT ?= demo_output
+
+.PHONY: demo test venv system-deps benchmark clean
+
+venv: $(STAMP)
+
+# pyrealsense2 links against libusb; install it from Debian when we are allowed to.
+system-deps:
+	@bash scripts/system_deps.sh
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory system-deps
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[all]"
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/specdepth demo -o $(DEMO_OUT)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+benchmark: $(STAMP)
+	$(PY) benchmarks/solver.py
+
+clean:
+	rm -rf $(VENV) $(DEMO_OUT) build src/*.egg-info
