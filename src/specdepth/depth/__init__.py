@@ -1,1 +1,2 @@
-"""specdepth.depth"""
+"""Depth correction: wrong-depth removal (``cleanup``) and completion by global optimisation
+(``complete``, energy in ``energy``, solver in ``multigrid``)."""

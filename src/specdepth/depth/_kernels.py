@@ -1,0 +1,331 @@
+"""Compiled kernels of the multigrid solver on 5-point stencils (numba, cached on disk).
+
+Every array of a level is padded by one ghost pixel on each side, (H + 2, W + 2), so the inner
+loops need no bounds checks (those made them ~8x slower). Couplings into the ghost border are 0
+and ghost values of x stay 0. ``east[v, u]`` couples (v, u) with (v, u+1), ``south[v, u]``
+couples (v, u) with (v+1, u). Large grids run in parallel over rows; coarse grids use the
+serial twins (starting threads costs more than the work there).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+_OPTS = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+
+
+def _make(parallel: bool):
+    rng = nb.prange if parallel else range
+    jit = nb.njit(parallel=parallel, **_OPTS)
+
+    @jit
+    def residual(diag, east, south, x, b, r):
+        """r = b - A x on the interior."""
+        h, w = x.shape
+        for v in rng(1, h - 1):
+            for u in range(1, w - 1):
+                r[v, u] = b[v, u] - (diag[v, u] * x[v, u] + east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
+                                     + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
+
+    @jit
+    def matvec_dot(diag, east, south, x, y):
+        """y = A x on the interior; returns x . y."""
+        h, w = x.shape
+        s = 0.0
+        for v in rng(1, h - 1):
+            for u in range(1, w - 1):
+                y[v, u] = (diag[v, u] * x[v, u] + east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
+                           + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
+                s += x[v, u] * y[v, u]
+        return s
+
+    @jit
+    def gauss_seidel(inv_diag, east, south, x, b, scratch, first_colour, sweeps):
+        """Red-black Gauss-Seidel on A x = b, in place. A sweep relaxes the colour
+        ``first_colour`` ((v + u) % 2) then the other; pre-smoothing with 0 and post-smoothing
+        with 1 make the V-cycle symmetric, as CG needs. Each row's update is computed for every
+        pixel into ``scratch`` (a contiguous loop that vectorises) and written back for one
+        colour only: twice the arithmetic, half the time of a stride-2 loop."""
+        h, w = x.shape
+        for _ in range(sweeps):
+            for c in range(2):
+                colour = (first_colour + c) % 2
+                for v in rng(1, h - 1):
+                    for u in range(1, w - 1):
+                        off = (east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
+                               + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
+                        scratch[v, u] = (b[v, u] - off) * inv_diag[v, u]
+                    for u in range(1 + (colour + v + 1) % 2, w - 1, 2):
+                        x[v, u] = scratch[v, u]
+
+    return residual, matvec_dot, gauss_seidel
+
+
+residual_par, matvec_dot_par, gauss_seidel_par = _make(True)
+residual_ser, matvec_dot_ser, gauss_seidel_ser = _make(False)
+
+
+@nb.njit(**_OPTS)
+def coarsen(diag, east, south, cdiag, ceast, csouth):
+    """Galerkin coarse operator P^T A P for piecewise-constant 2x2 aggregation.
+
+    Couplings inside a block fold into its diagonal (twice: both directions); couplings that
+    cross blocks add up. The result is again a 5-point stencil. Interior pixel (v, u) (padded
+    index) belongs to coarse interior pixel ((v - 1) // 2 + 1, (u - 1) // 2 + 1)."""
+    h, w = diag.shape
+    cdiag[:] = 0.0
+    ceast[:] = 0.0
+    csouth[:] = 0.0
+    ch, cw = cdiag.shape
+    for v in range(ch):  # ghost pixels keep a unit diagonal; it is never used
+        cdiag[v, 0] = 1.0
+        cdiag[v, cw - 1] = 1.0
+    for u in range(cw):
+        cdiag[0, u] = 1.0
+        cdiag[ch - 1, u] = 1.0
+    for v in range(1, h - 1):
+        cv = (v - 1) // 2 + 1
+        for u in range(1, w - 1):
+            cu = (u - 1) // 2 + 1
+            cdiag[cv, cu] += diag[v, u]
+            if u + 1 < w - 1:
+                if u % 2 == 1:  # u and u+1 share a block
+                    cdiag[cv, cu] += 2.0 * east[v, u]
+                else:
+                    ceast[cv, cu] += east[v, u]
+            if v + 1 < h - 1:
+                if v % 2 == 1:
+                    cdiag[cv, cu] += 2.0 * south[v, u]
+                else:
+                    csouth[cv, cu] += south[v, u]
+
+
+def _make_transfer(parallel: bool):
+    rng = nb.prange if parallel else range
+    jit = nb.njit(parallel=parallel, **_OPTS)
+
+    @jit
+    def residual_restrict(diag, east, south, x, b, rc):
+        """rc = P^T (b - A x): fine residuals summed over each 2x2 block, without storing them.
+        Each coarse row owns its (one or two) fine rows, so rows run in parallel without races."""
+        h, w = x.shape
+        ch, cw = rc.shape
+        for cv in rng(1, ch - 1):
+            for cu in range(cw):
+                rc[cv, cu] = 0.0
+            for v in range(2 * cv - 1, min(2 * cv + 1, h - 1)):
+                for u in range(1, w - 1):
+                    r = b[v, u] - (diag[v, u] * x[v, u] + east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
+                                   + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
+                    rc[cv, (u + 1) >> 1] += r
+
+    @jit
+    def prolong_add(ec, x, scale):
+        """x += scale * P ec: each fine pixel takes its block's coarse correction."""
+        h, w = x.shape
+        for v in rng(1, h - 1):
+            cv = (v + 1) >> 1
+            for u in range(1, w - 1):
+                x[v, u] += scale * ec[cv, (u + 1) >> 1]
+
+    return residual_restrict, prolong_add
+
+
+residual_restrict_par, prolong_add_par = _make_transfer(True)
+residual_restrict_ser, prolong_add_ser = _make_transfer(False)
+
+
+@nb.njit(parallel=True, fastmath=True, **_OPTS)
+def dot(a, b):
+    h, w = a.shape
+    s = 0.0
+    for v in nb.prange(1, h - 1):
+        for u in range(1, w - 1):
+            s += a[v, u] * b[v, u]
+    return s
+
+
+@nb.njit(parallel=True, fastmath=True, **_OPTS)
+def scaled_norm2(r, inv_diag):
+    """sum(r^2 / diag) over the interior: the residual in the diagonal scaling."""
+    h, w = r.shape
+    s = 0.0
+    for v in nb.prange(1, h - 1):
+        for u in range(1, w - 1):
+            s += r[v, u] * r[v, u] * inv_diag[v, u]
+    return s
+
+
+@nb.njit(parallel=True, fastmath=True, **_OPTS)
+def cg_update(alpha, p, ap, x, r, inv_diag):
+    """x += alpha p; r -= alpha A p; returns sum(r^2 / diag) (the CG step, fused)."""
+    h, w = x.shape
+    s = 0.0
+    for v in nb.prange(1, h - 1):
+        for u in range(1, w - 1):
+            x[v, u] += alpha * p[v, u]
+            r[v, u] -= alpha * ap[v, u]
+            s += r[v, u] * r[v, u] * inv_diag[v, u]
+    return s
+
+
+@nb.njit(parallel=True, **_OPTS)
+def xpby(z, beta, p):
+    """p = z + beta p."""
+    h, w = p.shape
+    for v in nb.prange(1, h - 1):
+        for u in range(1, w - 1):
+            p[v, u] = z[v, u] + beta * p[v, u]
+
+
+@nb.njit(**_OPTS)
+def cholesky_solve(factor, b, y):
+    """Solve L L^T y = b with the lower Cholesky factor L (dense, n x n), without BLAS: BLAS
+    threads spin after each call and steal the cores from the parallel kernels."""
+    n = b.shape[0]
+    for i in range(n):  # forward: L t = b
+        s = b[i]
+        for j in range(i):
+            s -= factor[i, j] * y[j]
+        y[i] = s / factor[i, i]
+    for i in range(n - 1, -1, -1):  # backward: L^T y = t
+        s = y[i]
+        for j in range(i + 1, n):
+            s -= factor[j, i] * y[j]
+        y[i] = s / factor[i, i]
+
+
+@nb.njit(**_OPTS)
+def assemble(depth, normals, boundary, use_boundary, fx, fy, cx, cy, lam_d, lam_s, lam_n, k_exp,
+             diag, east, south, rhs):
+    """Normal equations of the depth2depth energy (see ``energy``) as a 5-point stencil.
+
+    Outputs are unpadded (H, W). For pixel p with a normal facing the camera and each
+    in-image 4-neighbour q, the row w_p (a_q d_q - a_p d_p) adds w_p^2 a_p^2 to diag_p,
+    w_p^2 a_q^2 to diag_q and -w_p^2 a_p a_q to their coupling; a_q = ray_q . N_p."""
+    h, w = depth.shape
+    lam_d2 = lam_d * lam_d
+    s2 = 2.0 * lam_s * lam_s  # every smoothness edge is written twice
+    for v in range(h):
+        for u in range(w):
+            d0 = depth[v, u]
+            dg = 0.0
+            if d0 > 0.0:
+                dg = lam_d2
+                rhs[v, u] = lam_d2 * d0
+            else:
+                rhs[v, u] = 0.0
+            diag[v, u] = dg
+            east[v, u] = -s2 if u + 1 < w else 0.0
+            south[v, u] = -s2 if v + 1 < h else 0.0
+    for v in range(h):
+        for u in range(w):
+            deg = (u > 0) + (u + 1 < w) + (v > 0) + (v + 1 < h)
+            diag[v, u] += s2 * deg
+            nx = normals[v, u, 0]
+            ny = normals[v, u, 1]
+            nz = normals[v, u, 2]
+            if not nz < 0.0:  # depth2depth skips normals that do not face the camera
+                continue
+            wp = lam_n * fx
+            if use_boundary:
+                t = max(0.0, min(1.0, 1.0 - boundary[v, u]))
+                wp *= t * t * t if k_exp == 3.0 else t ** k_exp  # pow() is 50x slower than 2 multiplies
+            w2 = wp * wp
+            if w2 == 0.0:
+                continue
+            ap = ((u - cx) / fx) * nx + ((v - cy) / fy) * ny + nz
+            dx = nx / fx
+            dy = ny / fy
+            if u + 1 < w:  # east
+                aq = ap + dx
+                diag[v, u] += w2 * ap * ap
+                diag[v, u + 1] += w2 * aq * aq
+                east[v, u] -= w2 * ap * aq
+            if u > 0:  # west
+                aq = ap - dx
+                diag[v, u] += w2 * ap * ap
+                diag[v, u - 1] += w2 * aq * aq
+                east[v, u - 1] -= w2 * ap * aq
+            if v + 1 < h:  # south
+                aq = ap + dy
+                diag[v, u] += w2 * ap * ap
+                diag[v + 1, u] += w2 * aq * aq
+                south[v, u] -= w2 * ap * aq
+            if v > 0:  # north
+                aq = ap - dy
+                diag[v, u] += w2 * ap * ap
+                diag[v - 1, u] += w2 * aq * aq
+                south[v - 1, u] -= w2 * ap * aq
+
+
+@nb.njit(**_OPTS)
+def coarse_factor(diag, east, south, factor, jacobi):
+    """Dense lower Cholesky factor of the Jacobi-scaled coarsest operator S A S, S = diag^-1/2.
+
+    The coarsest grid has at most a few hundred pixels, so the O(n^3) factorisation is cheap;
+    done here rather than by LAPACK so no BLAS thread pool wakes up beside the solver's."""
+    h, w = diag.shape
+    ih, iw = h - 2, w - 2
+    n = ih * iw
+    factor[:, :] = 0.0
+    for v in range(ih):
+        for u in range(iw):
+            jacobi[v * iw + u] = 1.0 / np.sqrt(diag[v + 1, u + 1])
+    for v in range(ih):
+        for u in range(iw):
+            i = v * iw + u
+            factor[i, i] = 1.0
+            if u + 1 < iw:
+                a = east[v + 1, u + 1] * jacobi[i] * jacobi[i + 1]
+                factor[i, i + 1] = a
+                factor[i + 1, i] = a
+            if v + 1 < ih:
+                a = south[v + 1, u + 1] * jacobi[i] * jacobi[i + iw]
+                factor[i, i + iw] = a
+                factor[i + iw, i] = a
+    for j in range(n):  # in-place Cholesky, lower triangle
+        s = factor[j, j]
+        for kk in range(j):
+            s -= factor[j, kk] * factor[j, kk]
+        d = np.sqrt(s)
+        factor[j, j] = d
+        for i in range(j + 1, n):
+            s = factor[i, j]
+            for kk in range(j):
+                s -= factor[i, kk] * factor[j, kk]
+            factor[i, j] = s / d
+    for i in range(n):
+        for j in range(i + 1, n):
+            factor[i, j] = 0.0
+
+
+@nb.njit(**_OPTS)
+def nearest_fill(depth, out):
+    """Approximate nearest-observed-pixel fill (two raster passes of a 3x3 chamfer propagation):
+    a warm start for the solver, where exactness does not matter. depth (H, W), 0 = hole."""
+    h, w = depth.shape
+    big = 1e30
+    dist = np.full((h, w), big)
+    for v in range(h):
+        for u in range(w):
+            if depth[v, u] > 0.0:
+                dist[v, u] = 0.0
+                out[v, u] = depth[v, u]
+            else:
+                out[v, u] = 0.0
+    for v in range(h):  # forward pass: neighbours above and to the left
+        for u in range(w):
+            for dv, du, c in ((-1, -1, 1.4142), (-1, 0, 1.0), (-1, 1, 1.4142), (0, -1, 1.0)):
+                vv, uu = v + dv, u + du
+                if 0 <= vv < h and 0 <= uu < w and dist[vv, uu] + c < dist[v, u]:
+                    dist[v, u] = dist[vv, uu] + c
+                    out[v, u] = out[vv, uu]
+    for v in range(h - 1, -1, -1):  # backward pass: below and to the right
+        for u in range(w - 1, -1, -1):
+            for dv, du, c in ((1, 1, 1.4142), (1, 0, 1.0), (1, -1, 1.4142), (0, 1, 1.0)):
+                vv, uu = v + dv, u + du
+                if 0 <= vv < h and 0 <= uu < w and dist[vv, uu] + c < dist[v, u]:
+                    dist[v, u] = dist[vv, uu] + c
+                    out[v, u] = out[vv, uu]

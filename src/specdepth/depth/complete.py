@@ -1,0 +1,96 @@
+"""Depth completion by global optimisation (thesis II.4 / III.5, Zhang & Funkhouser).
+
+Minimises the energy of :mod:`specdepth.depth.energy` (same rows and weight semantics as the
+released depth2depth: lambda_D = 1000, lambda_S = 0.001, lambda_N = 1 by default, boundary
+weight (1 - p)^3). Two solvers of the same normal equations:
+
+- ``"multigrid"`` (default): CG preconditioned by a geometric multigrid V-cycle, warm-started
+  from a nearest-neighbour fill; tens of milliseconds at 424x240.
+- ``"direct"``: the exact minimiser by sparse LU (SuperLU); the reference, seconds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from specdepth.camera import Intrinsics
+from specdepth.depth.energy import CompletionWeights, StencilSystem, assemble_stencil
+from specdepth.depth.multigrid import MultigridPCG
+
+METHODS = ("multigrid", "direct")
+
+
+@dataclass
+class CompletionResult:
+    """depth: float32 (H, W) metres, every pixel filled; the rest describes the solve."""
+
+    depth: np.ndarray
+    method: str
+    seconds: float
+    iterations: int = 0
+    residual: float = 0.0
+    converged: bool = True
+    timings: dict = field(default_factory=dict)
+
+    def report(self) -> dict:
+        return {"method": self.method, "seconds": round(self.seconds, 4), "iterations": self.iterations,
+                "relative_scaled_residual": self.residual, "converged": self.converged,
+                "timings": {k: round(v, 4) for k, v in self.timings.items()}}
+
+
+def nearest_fill(depth: np.ndarray) -> np.ndarray:
+    """Every unobserved pixel takes the depth of (approximately) the nearest observed one:
+    float64 (H, W), the solver's warm start."""
+    from specdepth.depth import _kernels
+
+    out = np.empty(depth.shape)
+    _kernels.nearest_fill(np.ascontiguousarray(depth, dtype=np.float64), out)
+    return out
+
+
+def solve_direct(system: StencilSystem) -> np.ndarray:
+    """Exact minimiser of the energy (sparse LU of the normal equations), float64 (H, W)."""
+    # Jacobi scaling keeps the factorisation well conditioned: the diagonal spans 1e-6..1e6
+    s = 1.0 / np.sqrt(system.diag.ravel())
+    a = system.to_csr()
+    a = a.multiply(s[:, None]).multiply(s[None, :]).tocsc()
+    y = spla.spsolve(a, system.rhs.ravel() * s, permc_spec="MMD_AT_PLUS_A")
+    return (y * s).reshape(system.shape)
+
+
+_solvers: dict[tuple[int, int], MultigridPCG] = {}
+
+
+def complete_depth(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray | None,
+                   intrinsics: Intrinsics, weights: CompletionWeights = CompletionWeights(),
+                   method: str = "multigrid", tol: float = 1e-8, max_iter: int = 300) -> CompletionResult:
+    """Complete ``depth`` guided by ``normals`` and ``boundary``.
+
+    depth: (H, W) metres, 0 = unknown (at least one pixel must be observed);
+    normals: (H, W, 3) unit, camera frame, towards the camera (others are ignored);
+    boundary: (H, W) probability of a depth boundary in [0, 1], or None;
+    intrinsics: of the depth's resolution. Returns depth for every pixel, float32 metres.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if weights.smoothness <= 0 or weights.data <= 0:
+        raise ValueError("the data and smoothness weights must be positive (the system is singular otherwise)")
+    if not np.any(depth > 0):
+        raise ValueError("depth has no observed pixel: nothing to complete from")
+    t0 = time.perf_counter()
+    system = assemble_stencil(depth, normals, boundary, intrinsics, weights)
+    t1 = time.perf_counter()
+    if method == "direct":
+        x = solve_direct(system)
+        t2 = time.perf_counter()
+        return CompletionResult(x.astype(np.float32), method, t2 - t0, timings={"assemble": t1 - t0, "solve": t2 - t1})
+    x0 = nearest_fill(depth)
+    solver = _solvers.setdefault(system.shape, MultigridPCG())
+    x, info = solver.solve(system, x0, tol=tol, max_iter=max_iter)
+    t2 = time.perf_counter()
+    return CompletionResult(x.astype(np.float32), method, t2 - t0, iterations=info.iterations, residual=info.residual,
+                            converged=info.converged, timings={"assemble": t1 - t0, "solve": t2 - t1})
