@@ -1,1 +1,1 @@
-"""specdepth.cli"""
+"""The ``specdepth`` command: thin wrappers that parse arguments and call the stages."""
