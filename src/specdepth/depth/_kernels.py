@@ -41,23 +41,24 @@ def _make(parallel: bool):
         return s
 
     @jit
-    def gauss_seidel(inv_diag, east, south, x, b, scratch, first_colour, sweeps):
+    def gauss_seidel(inv_diag, east, south, x, b, first_colour, sweeps):
         """Red-black Gauss-Seidel on A x = b, in place. A sweep relaxes the colour
         ``first_colour`` ((v + u) % 2) then the other; pre-smoothing with 0 and post-smoothing
-        with 1 make the V-cycle symmetric, as CG needs. Each row's update is computed for every
-        pixel into ``scratch`` (a contiguous loop that vectorises) and written back for one
-        colour only: twice the arithmetic, half the time of a stride-2 loop."""
+        with 1 make the V-cycle symmetric. Each row's update is computed for every pixel into
+        a row buffer (a contiguous loop that vectorises; the buffer stays in L1) and written
+        back for one colour only: twice the arithmetic, half the time of a stride-2 loop."""
         h, w = x.shape
         for _ in range(sweeps):
             for c in range(2):
                 colour = (first_colour + c) % 2
                 for v in rng(1, h - 1):
+                    row = np.empty(w)
                     for u in range(1, w - 1):
                         off = (east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
                                + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
-                        scratch[v, u] = (b[v, u] - off) * inv_diag[v, u]
+                        row[u] = (b[v, u] - off) * inv_diag[v, u]
                     for u in range(1 + (colour + v + 1) % 2, w - 1, 2):
-                        x[v, u] = scratch[v, u]
+                        x[v, u] = row[u]
 
     return residual, matvec_dot, gauss_seidel
 
@@ -329,3 +330,190 @@ def nearest_fill(depth, out):
                 if 0 <= vv < h and 0 <= uu < w and dist[vv, uu] + c < dist[v, u]:
                     dist[v, u] = dist[vv, uu] + c
                     out[v, u] = out[vv, uu]
+
+
+@nb.njit(**_OPTS)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]  # path halving
+        i = parent[i]
+    return i
+
+
+@nb.njit(**_OPTS)
+def find_islands(diag, east, south, observed, theta, min_size):
+    """The "islands" of a 5-point system: groups of pixels joined by strong couplings
+    (a_pq^2 > theta^2 a_pp a_qq) that contain no observed pixel, of at least ``min_size``
+    pixels. Their depth level is held only by weak couplings (the smoothness term): the mode
+    CG finds last. Arrays are padded (H + 2, W + 2). Union-find in one raster pass.
+
+    Returns (pixels int64 (M,): flat padded indices of island pixels, label int64 (M,): their
+    island 0..n-1, n)."""
+    h, w = diag.shape
+    t2 = theta * theta
+    parent = np.arange(h * w)
+    for v in range(1, h - 1):
+        for u in range(1, w - 1):
+            i = v * w + u
+            if u > 1:
+                a = east[v, u - 1]
+                if a * a > t2 * diag[v, u] * diag[v, u - 1]:
+                    ra, rb = _find(parent, i), _find(parent, i - 1)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+            if v > 1:
+                a = south[v - 1, u]
+                if a * a > t2 * diag[v, u] * diag[v - 1, u]:
+                    ra, rb = _find(parent, i), _find(parent, i - w)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+    size = np.zeros(h * w, dtype=np.int64)
+    pinned = np.zeros(h * w, dtype=np.bool_)
+    for v in range(1, h - 1):
+        for u in range(1, w - 1):
+            r = _find(parent, v * w + u)
+            parent[v * w + u] = r
+            size[r] += 1
+            if observed[v, u]:
+                pinned[r] = True
+    island_of = np.full(h * w, -1, dtype=np.int64)
+    n = 0
+    count = 0
+    for v in range(1, h - 1):
+        for u in range(1, w - 1):
+            r = parent[v * w + u]
+            if not pinned[r] and size[r] >= min_size:
+                if island_of[r] < 0:
+                    island_of[r] = n
+                    n += 1
+                count += 1
+    pixels = np.empty(count, dtype=np.int64)
+    label = np.empty(count, dtype=np.int64)
+    m = 0
+    for v in range(1, h - 1):
+        for u in range(1, w - 1):
+            r = parent[v * w + u]
+            if island_of[r] >= 0:
+                pixels[m] = v * w + u
+                label[m] = island_of[r]
+                m += 1
+    return pixels, label, n
+
+
+@nb.njit(**_OPTS)
+def island_basis(diag, east, south, pixels, label, n, x, shape, mean, gram_inv):
+    """Two vectors per island, z1 = 1_i and z2 = 1_i (x - m_i) (its level and its scale, x the
+    current iterate: the normal term is scale-invariant, so the slow mode is the island's own
+    shape scaled), and the inverses of their 2x2 Galerkin matrices Z^T A Z (couplings between
+    islands are weak by construction and left out). Fills shape (M,) = x at the island pixels,
+    mean (n,), gram_inv (n, 3) as (g00, g01, g11) of the inverse."""
+    h, w = x.shape
+    xf = x.ravel()
+    size = np.zeros(n)
+    mean[:] = 0.0
+    where = np.full(h * w, -1, dtype=np.int64)  # pixel -> island, for the neighbour test
+    for m in range(pixels.size):
+        p = pixels[m]
+        shape[m] = xf[p]
+        mean[label[m]] += xf[p]
+        size[label[m]] += 1.0
+        where[p] = label[m]
+    for i in range(n):
+        mean[i] /= max(size[i], 1.0)
+    gram = np.zeros((n, 3))
+    for m in range(pixels.size):
+        p = pixels[m]
+        i = label[m]
+        v, u = p // w, p % w
+        z2p = xf[p] - mean[i]
+        az1 = diag[v, u]  # (A z1)(p) and (A z2)(p), z restricted to island i
+        az2 = diag[v, u] * z2p
+        for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            q = (v + dv) * w + u + du
+            if where[q] != i:
+                continue
+            a = east[v, min(u, u + du)] if dv == 0 else south[min(v, v + dv), u]
+            az1 += a
+            az2 += a * (xf[q] - mean[i])
+        gram[i, 0] += az1
+        gram[i, 1] += z2p * az1
+        gram[i, 2] += z2p * az2
+    for i in range(n):
+        g0, g1, g2 = gram[i, 0], gram[i, 1], gram[i, 2]
+        det = g0 * g2 - g1 * g1
+        if g0 > 0.0 and det > 1e-12 * g0 * g2:
+            gram_inv[i, 0], gram_inv[i, 1], gram_inv[i, 2] = g2 / det, -g1 / det, g0 / det
+        else:  # the island is flat in x: keep its level only
+            gram_inv[i, 0], gram_inv[i, 1], gram_inv[i, 2] = (1.0 / g0 if g0 > 0.0 else 0.0), 0.0, 0.0
+
+
+@nb.njit(**_OPTS)
+def island_project_add(pixels, label, n, shape, mean, gram_inv, r, z):
+    """z += Z (Z^T A Z)^-1 Z^T r for the island basis of ``island_basis``: the exact minimiser
+    over the islands' levels and scales, added to a correction."""
+    rf = r.ravel()
+    zf = z.ravel()
+    proj = np.zeros((n, 2))
+    for m in range(pixels.size):
+        i = label[m]
+        proj[i, 0] += rf[pixels[m]]
+        proj[i, 1] += (shape[m] - mean[i]) * rf[pixels[m]]
+    for i in range(n):
+        a = gram_inv[i, 0] * proj[i, 0] + gram_inv[i, 1] * proj[i, 1]
+        b = gram_inv[i, 1] * proj[i, 0] + gram_inv[i, 2] * proj[i, 1]
+        proj[i, 0], proj[i, 1] = a, b
+    for m in range(pixels.size):
+        i = label[m]
+        zf[pixels[m]] += proj[i, 0] + proj[i, 1] * (shape[m] - mean[i])
+
+
+def _make_vector_ops(parallel: bool):
+    rng = nb.prange if parallel else range
+    jit = nb.njit(parallel=parallel, **_OPTS)
+    jit_sum = nb.njit(parallel=parallel, fastmath=True, **_OPTS)
+
+    @jit
+    def matvec(diag, east, south, x, y):
+        """y = A x on the interior."""
+        h, w = x.shape
+        for v in rng(1, h - 1):
+            for u in range(1, w - 1):
+                y[v, u] = (diag[v, u] * x[v, u] + east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
+                           + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
+
+    @jit_sum
+    def dot2(a, b, c, d):
+        """(a . b, c . d) over the interior in one pass."""
+        h, w = a.shape
+        s = 0.0
+        t = 0.0
+        for v in rng(1, h - 1):
+            for u in range(1, w - 1):
+                s += a[v, u] * b[v, u]
+                t += c[v, u] * d[v, u]
+        return s, t
+
+    @jit_sum
+    def axpy_norm(alpha, x, y, out):
+        """out = y + alpha x; returns |out|^2."""
+        h, w = x.shape
+        s = 0.0
+        for v in rng(1, h - 1):
+            for u in range(1, w - 1):
+                out[v, u] = y[v, u] + alpha * x[v, u]
+                s += out[v, u] * out[v, u]
+        return s
+
+    @jit
+    def combine(alpha, x, beta, y, out):
+        """out = alpha x + beta y."""
+        h, w = x.shape
+        for v in rng(1, h - 1):
+            for u in range(1, w - 1):
+                out[v, u] = alpha * x[v, u] + beta * y[v, u]
+
+    return matvec, dot2, axpy_norm, combine
+
+
+matvec_par, dot2_par, axpy_norm_par, combine_par = _make_vector_ops(True)
+matvec_ser, dot2_ser, axpy_norm_ser, combine_ser = _make_vector_ops(False)

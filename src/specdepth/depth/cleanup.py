@@ -77,17 +77,24 @@ def otsu_threshold(boundary_prob: np.ndarray) -> float:
     uint8 value is above ``255 * threshold``. A constant map has no two classes: its threshold is
     its own value, so nothing is above it.
     """
-    scaled = _to_uint8(boundary_prob)
+    return _otsu_level(_to_uint8(boundary_prob)) / 255.0
+
+
+def _otsu_level(scaled: np.ndarray) -> int:
     lo, hi = int(scaled.min()), int(scaled.max())
     if lo == hi:
-        return hi / 255.0
+        return hi
     level, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-    return float(level) / 255.0
+    return int(level)
 
 
 def _to_uint8(prob: np.ndarray) -> np.ndarray:
-    # NaN counts as "not a boundary"; values outside [0, 1] are clipped.
-    return np.rint(np.clip(np.nan_to_num(prob, nan=0.0), 0.0, 1.0) * 255.0).astype(np.uint8)
+    """Probability map -> uint8 0..255, rounded; NaN counts as 0 ("not a boundary") and values
+    outside [0, 1] are clipped."""
+    scaled = np.asarray(prob, dtype=np.float32) * np.float32(255)
+    np.clip(scaled, 0, 255, out=scaled)  # NaN stays NaN here
+    scaled[np.isnan(scaled)] = 0
+    return np.rint(scaled, out=scaled).astype(np.uint8)
 
 
 def remove_wrong_depth(
@@ -127,28 +134,34 @@ def remove_wrong_depth(
         if boundary_prob.shape != shape:
             raise ValueError(f"boundary_prob must have shape {shape} to match depth, got {boundary_prob.shape}")
 
-    out = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(0)).astype(np.float32)
+    out = depth.copy()
+    out[~(np.isfinite(depth) & (depth > 0))] = 0  # NaN, inf and negative values: no depth
     removed = {step: np.zeros(shape, dtype=bool) for step in STEPS}
     threshold = None
 
     if config.remove_boundaries:
-        threshold = config.boundary_threshold if config.boundary_threshold is not None else otsu_threshold(boundary_prob)
         if config.boundary_threshold is None:
-            # Compare on the same uint8 scale Otsu's level was found on.
-            boundary = _to_uint8(boundary_prob) > round(threshold * 255.0)
+            # Compare on the same uint8 scale as Otsu's level was found on.
+            scaled = _to_uint8(boundary_prob)
+            level = _otsu_level(scaled)
+            threshold = level / 255.0
+            boundary = scaled > level
         else:
-            boundary = np.nan_to_num(boundary_prob, nan=0.0) > threshold
+            threshold = float(config.boundary_threshold)
+            boundary = boundary_prob > threshold  # NaN compares False: not a boundary
         removed["boundary"] = boundary & (out > 0)
         out[removed["boundary"]] = 0
 
     if config.remove_normal_disagreement:
         normals, has_normal = normals_from_depth(out, intrinsics)
         pred = predicted_normals.astype(np.float32, copy=False)
-        length = np.sqrt(np.einsum("hwc,hwc->hw", pred, pred))
-        has_pred = np.isfinite(length) & (length > 1e-6)
-        # cos(angle) = n . p / |p| (n is unit); below cos(max angle) means too far apart.
-        cos = np.einsum("hwc,hwc->hw", normals, np.nan_to_num(pred)) / np.where(has_pred, length, 1)
-        removed["normal_angle"] = has_normal & has_pred & (cos < math.cos(math.radians(config.max_normal_angle_deg)))
+        # Per-component planes: cheaper than einsum over (H, W, 3).
+        dot = normals[..., 0] * pred[..., 0] + normals[..., 1] * pred[..., 1] + normals[..., 2] * pred[..., 2]
+        length = np.sqrt(pred[..., 0] ** 2 + pred[..., 1] ** 2 + pred[..., 2] ** 2)
+        has_pred = np.isfinite(length) & (length > 1e-6)  # NaN/inf or zero: no prediction
+        # angle > max  <=>  n . p < cos(max) |p|  (n is unit)
+        cos_max = np.float32(math.cos(math.radians(config.max_normal_angle_deg)))
+        removed["normal_angle"] = has_normal & has_pred & (dot < cos_max * length)
         out[removed["normal_angle"]] = 0
 
     if config.opening:

@@ -1,14 +1,21 @@
-"""Conjugate gradients preconditioned by a geometric multigrid V-cycle, for 5-point systems.
+"""Flexible CG preconditioned by an aggregation multigrid K-cycle, for 5-point systems.
 
 Why this solver: the depth-completion system is a 5-point stencil on the image grid whose
 2x2-aggregated Galerkin coarsening is again a 5-point stencil, so the whole hierarchy costs
-about 4/3 of the fine grid. Red-black Gauss-Seidel smooths; the coarse correction is scaled up
-(piecewise-constant aggregation under-corrects smooth errors by about half; 1.8 halved the CG
-iterations here); one symmetric V-cycle per CG iteration; the coarsest grid (at most 160
-pixels) is solved by dense Cholesky. Convergence is judged on the diagonally scaled residual
-relative to the right-hand side, with a tight default (1e-8): the diagonal spans ~1e-6
-(smoothness only) to 1e6 (observed pixels), and with large holes a residual that looks
-converged at 1e-6 can still be far from the exact minimiser.
+about 4/3 of the fine grid. Piecewise-constant aggregation alone gives a V-cycle whose
+iteration count grows with the image size (17 CG iterations at 1280x720 where 424x240 took
+10; 77 with a large hole), so the coarse corrections on the larger levels are accelerated by
+two Krylov steps (Notay & Vassilevski's K-cycle, as in AGMG); small levels use a plain V-cycle
+with an over-corrected coarse step. The K-cycle makes the preconditioner vary slightly between
+applications, hence flexible CG outside. Red-black Gauss-Seidel smooths; the coarsest grid
+(at most 160 pixels) is solved by dense Cholesky.
+
+Convergence is judged on the diagonally scaled residual relative to the right-hand side, with
+a tight default (1e-8): the diagonal spans ~1e-6 (smoothness only) to 1e6 (observed pixels).
+"Islands" -- regions joined to the observed depth only by the weak smoothness term, such as an
+object cut off by its boundary inside a hole -- have a level and scale that CG finds last (a
+residual of 1e-7 was still 174 mm away from the exact minimiser): once their shape has
+converged, their level and scale join the preconditioner as an exact coarse space.
 """
 
 from __future__ import annotations
@@ -22,53 +29,75 @@ from specdepth.depth.energy import StencilSystem
 
 _PARALLEL_MIN_PIXELS = 20_000  # below this, starting threads costs more than it saves
 _COARSEST_PIXELS = 160  # dense Cholesky at or below this size
+_KRYLOV_MIN_PIXELS = 10_000  # levels at least this big get K-cycle (Krylov) coarse corrections
+_KRYLOV_TRIGGER = 0.25  # second Krylov step only when the first left > 25 % of the residual
+_V_OVERCORRECTION = 1.8  # plain aggregation under-corrects smooth errors by about half
 _INNER = (slice(1, -1), slice(1, -1))
+_CYCLE_DTYPE = np.float32
+_ISLAND_THETA = 1e-4  # couplings weaker than this (relative) do not join pixels into one region
+_ISLAND_MIN_PIXELS = 16  # smaller islands are fixed by the smoother
+_ISLAND_AFTER = 1e-5  # residual at which an island's shape is resolved (its level and scale are not)
 
 
 class _Level:
-    """Padded (H + 2, W + 2) buffers of one grid: operator, unknown and right-hand side."""
+    """Padded (H + 2, W + 2) buffers of one grid: the operator in float64 (for the Galerkin
+    sums, where float32 would drop the small smoothness couplings beside 1e6 data weights),
+    its float32 copy for the cycle (the preconditioner is memory-bound and need not be exact:
+    CG outside stays in float64), right-hand side, correction, and the Krylov vectors of a
+    K-cycle step on this level."""
 
     def __init__(self, h: int, w: int):
         self.shape = (h, w)
-        self.diag = np.ones((h + 2, w + 2))
-        self.inv_diag = np.ones((h + 2, w + 2))
-        self.east, self.south, self.x, self.b, self.scratch = (np.zeros((h + 2, w + 2)) for _ in range(5))
+        self.diag64 = np.ones((h + 2, w + 2))
+        self.east64, self.south64 = np.zeros((h + 2, w + 2)), np.zeros((h + 2, w + 2))
+        z = lambda: np.zeros((h + 2, w + 2), dtype=_CYCLE_DTYPE)  # noqa: E731
+        self.diag, self.inv_diag, self.east, self.south, self.x, self.b = z(), z(), z(), z(), z(), z()
+        self.krylov = h * w >= _KRYLOV_MIN_PIXELS
+        if self.krylov:
+            self.c1, self.v1, self.c2, self.v2, self.rt = z(), z(), z(), z(), z()
         par = h * w >= _PARALLEL_MIN_PIXELS
-        self._residual = k.residual_par if par else k.residual_ser
+        self.par = par
         self._residual_restrict = k.residual_restrict_par if par else k.residual_restrict_ser
-        self.prolong_add = k.prolong_add_par if par else k.prolong_add_ser
+        self._prolong_add = k.prolong_add_par if par else k.prolong_add_ser
         self._smooth = k.gauss_seidel_par if par else k.gauss_seidel_ser
+        self._matvec = k.matvec_par if par else k.matvec_ser
+        self.dot2 = k.dot2_par if par else k.dot2_ser
+        self.axpy_norm = k.axpy_norm_par if par else k.axpy_norm_ser
+        self.combine = k.combine_par if par else k.combine_ser
         self.matvec_dot = lambda x, y: (k.matvec_dot_par if par else k.matvec_dot_ser)(
-            self.diag, self.east, self.south, x, y)
+            self.diag64, self.east64, self.south64, x, y)
 
-    def residual_restrict(self, coarse_b: np.ndarray) -> None:
-        self._residual_restrict(self.diag, self.east, self.south, self.x, self.b, coarse_b)
+    def smooth(self, b: np.ndarray, x: np.ndarray, first_colour: int, sweeps: int) -> None:
+        self._smooth(self.inv_diag, self.east, self.south, x, b, first_colour, sweeps)
 
-    def smooth(self, first_colour: int, sweeps: int) -> None:
-        self._smooth(self.inv_diag, self.east, self.south, self.x, self.b, self.scratch, first_colour, sweeps)
+    def residual_restrict(self, b: np.ndarray, x: np.ndarray, coarse_b: np.ndarray) -> None:
+        self._residual_restrict(self.diag, self.east, self.south, x, b, coarse_b)
+
+    def matvec(self, x: np.ndarray, y: np.ndarray) -> None:
+        self._matvec(self.diag, self.east, self.south, x, y)
 
 
 @dataclass
 class SolveInfo:
-    """What the iterative solve did: CG iterations, final relative scaled residual, levels."""
+    """What the iterative solve did: CG iterations, final relative scaled residual, levels,
+    number of islands in the preconditioner."""
 
     iterations: int
     residual: float
     converged: bool
     levels: int
+    islands: int = 0
 
 
 class MultigridPCG:
     """Solver for one grid size; its buffers are allocated once and reused across frames.
 
-    pre_sweeps/post_sweeps: red-black Gauss-Seidel sweeps per level; coarse_scale: factor on
-    the prolonged coarse correction.
+    pre_sweeps/post_sweeps: red-black Gauss-Seidel sweeps per level.
     """
 
-    def __init__(self, pre_sweeps: int = 1, post_sweeps: int = 1, coarse_scale: float = 1.8):
+    def __init__(self, pre_sweeps: int = 1, post_sweeps: int = 1):
         self.pre_sweeps = pre_sweeps
         self.post_sweeps = post_sweeps
-        self.coarse_scale = coarse_scale
         self._levels: list[_Level] = []
 
     def _allocate(self, shape: tuple[int, int]) -> None:
@@ -86,59 +115,118 @@ class MultigridPCG:
         if not self._levels or self._levels[0].shape != system.shape:
             self._allocate(system.shape)
         top = self._levels[0]
-        top.diag[_INNER], top.east[_INNER], top.south[_INNER] = system.diag, system.east, system.south
+        top.diag64[_INNER], top.east64[_INNER], top.south64[_INNER] = system.diag, system.east, system.south
         for fine, coarse in zip(self._levels[:-1], self._levels[1:]):
-            k.coarsen(fine.diag, fine.east, fine.south, coarse.diag, coarse.east, coarse.south)
+            k.coarsen(fine.diag64, fine.east64, fine.south64, coarse.diag64, coarse.east64, coarse.south64)
         for lvl in self._levels:
-            np.divide(1.0, lvl.diag, out=lvl.inv_diag)
+            lvl.diag[:], lvl.east[:], lvl.south[:] = lvl.diag64, lvl.east64, lvl.south64
+            np.divide(1.0, lvl.diag64, out=lvl.inv_diag, casting="same_kind")
+        self._inv_diag64 = 1.0 / top.diag64
         # the coarsest operator is SPD but badly scaled: factor its symmetric Jacobi scaling
         last = self._levels[-1]
-        k.coarse_factor(last.diag, last.east, last.south, self._coarse_factor, self._coarse_jacobi)
+        k.coarse_factor(last.diag64, last.east64, last.south64, self._coarse_factor, self._coarse_jacobi)
 
-    def _vcycle(self, r: np.ndarray, z: np.ndarray) -> None:
-        """z = M^-1 r by one symmetric V-cycle from a zero guess (r, z padded, fine grid)."""
-        levels = self._levels
-        top = levels[0]
-        top.b, top.x = r, z
-        z[:] = 0.0
-        for i in range(len(levels) - 1):
-            lvl = levels[i]
-            if i > 0:
-                lvl.x[:] = 0.0
-            lvl.smooth(0, self.pre_sweeps)
-            lvl.residual_restrict(levels[i + 1].b)
-        last = levels[-1]
-        np.multiply(last.b[_INNER].ravel(), self._coarse_jacobi, out=self._coarse_rhs)
+    def _coarsest_solve(self, b: np.ndarray, x: np.ndarray) -> None:
+        last = self._levels[-1]
+        np.multiply(b[_INNER].ravel(), self._coarse_jacobi, out=self._coarse_rhs)
         k.cholesky_solve(self._coarse_factor, self._coarse_rhs, self._coarse_sol)
-        last.x[_INNER] = (self._coarse_sol * self._coarse_jacobi).reshape(last.shape)
-        for i in range(len(levels) - 2, -1, -1):
-            levels[i].prolong_add(levels[i + 1].x, levels[i].x, self.coarse_scale)
-            levels[i].smooth(1, self.post_sweeps)
+        x[_INNER] = (self._coarse_sol * self._coarse_jacobi).reshape(last.shape)
+
+    def _cycle(self, i: int, b: np.ndarray, x: np.ndarray) -> None:
+        """x ~ A_i^-1 b on level i (x overwritten): smooth, coarse correction, smooth."""
+        levels = self._levels
+        if i == len(levels) - 1:
+            self._coarsest_solve(b, x)
+            return
+        lvl, coarse = levels[i], levels[i + 1]
+        x[:] = 0.0
+        lvl.smooth(b, x, 0, self.pre_sweeps)
+        lvl.residual_restrict(b, x, coarse.b)
+        if coarse.krylov and i + 1 < len(levels) - 1:
+            scale = self._krylov_correction(i + 1)
+            lvl._prolong_add(coarse.x, x, scale)
+        else:
+            self._cycle(i + 1, coarse.b, coarse.x)
+            lvl._prolong_add(coarse.x, x, 1.0 if i + 1 == len(levels) - 1 else _V_OVERCORRECTION)
+        lvl.smooth(b, x, 1, self.post_sweeps)
+
+    def _krylov_correction(self, i: int) -> float:
+        """Level i's correction e ~ A_i^-1 b_i by at most two flexible-CG steps preconditioned
+        by the cycle of level i; left in level i's x. Returns the prolongation scale (1)."""
+        lvl = self._levels[i]
+        b = lvl.b
+        self._cycle(i, b, lvl.c1)
+        lvl.matvec(lvl.c1, lvl.v1)
+        rho1, alpha1 = lvl.dot2(lvl.c1, lvl.v1, lvl.c1, b)
+        if rho1 <= 0.0:
+            lvl.x[:] = 0.0
+            return 1.0
+        b_norm2, _ = lvl.dot2(b, b, b, b)
+        rt_norm2 = lvl.axpy_norm(-alpha1 / rho1, lvl.v1, b, lvl.rt)
+        if rt_norm2 <= _KRYLOV_TRIGGER ** 2 * b_norm2:
+            lvl.combine(alpha1 / rho1, lvl.c1, 0.0, lvl.c1, lvl.x)
+            return 1.0
+        self._cycle(i, lvl.rt, lvl.c2)
+        lvl.matvec(lvl.c2, lvl.v2)
+        gamma, beta = lvl.dot2(lvl.c2, lvl.v1, lvl.c2, lvl.v2)
+        alpha2, _ = lvl.dot2(lvl.c2, lvl.rt, lvl.c2, lvl.rt)
+        rho2 = beta - gamma * gamma / rho1
+        if rho2 <= 0.0:
+            lvl.combine(alpha1 / rho1, lvl.c1, 0.0, lvl.c1, lvl.x)
+            return 1.0
+        lvl.combine(alpha1 / rho1 - gamma * alpha2 / (rho1 * rho2), lvl.c1, alpha2 / rho2, lvl.c2, lvl.x)
+        return 1.0
 
     def solve(self, system: StencilSystem, x0: np.ndarray, tol: float = 1e-8,
               max_iter: int = 300) -> tuple[np.ndarray, SolveInfo]:
         """Solve ``system`` from the start ``x0`` (H, W); returns (x float64 (H, W), info)."""
         self._setup(system)
         top = self._levels[0]
-        p, z, ap, x, r = self._p, self._z, self._ap, self._x, self._r
+        x, r = self._x, self._r
         b = np.zeros_like(x)
         b[_INNER], x[_INNER] = system.rhs, x0
-        top._residual(top.diag, top.east, top.south, x, b, r)
-        b_norm = np.sqrt(k.scaled_norm2(b, top.inv_diag)) or 1.0
-        res = np.sqrt(k.scaled_norm2(r, top.inv_diag)) / b_norm
-        it = 0
+        b_norm = np.sqrt(k.scaled_norm2(b, self._inv_diag64)) or 1.0
+        pixels, label, n_islands = k.find_islands(top.diag64, top.east64, top.south64, b > 0, _ISLAND_THETA,
+                                                  _ISLAND_MIN_PIXELS)
+        if not n_islands:
+            it, res = self._fcg(x, b, r, b_norm, tol, max_iter)
+            return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), 0)
+        it, res = self._fcg(x, b, r, b_norm, max(tol, _ISLAND_AFTER), max_iter)
         if res > tol:
-            self._vcycle(r, z)
-            p[:] = z
-            rz = k.dot(r, z)
+            shape, mean, gram_inv = np.zeros(pixels.size), np.zeros(n_islands), np.zeros((n_islands, 3))
+            k.island_basis(top.diag64, top.east64, top.south64, pixels, label, n_islands, x, shape, mean, gram_inv)
+            islands = (pixels, label, n_islands, shape, mean, gram_inv)
+            more, res = self._fcg(x, b, r, b_norm, tol, max_iter - it, islands)
+            it += more
+        return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), n_islands)
+
+    def _precondition(self, r: np.ndarray, z: np.ndarray, islands: tuple | None) -> None:
+        top = self._levels[0]
+        top.b[:] = r
+        self._cycle(0, top.b, top.x)
+        z[:] = top.x
+        if islands is not None:
+            k.island_project_add(*islands, r, z)
+
+    def _fcg(self, x: np.ndarray, b: np.ndarray, r: np.ndarray, b_norm: float, tol: float,
+             max_iter: int, islands: tuple | None = None) -> tuple[int, float]:
+        """Flexible CG (one-vector orthogonalisation) on padded x, in place, until the relative
+        scaled residual <= tol. Returns (iterations, residual)."""
+        top = self._levels[0]
+        p, z, ap = self._p, self._z, self._ap
+        (k.residual_par if top.par else k.residual_ser)(top.diag64, top.east64, top.south64, x, b, r)
+        res = np.sqrt(k.scaled_norm2(r, self._inv_diag64)) / b_norm
+        it = 0
+        p_ap = 0.0
         while res > tol and it < max_iter:
-            alpha = rz / top.matvec_dot(p, ap)
-            res = np.sqrt(k.cg_update(alpha, p, ap, x, r, top.inv_diag)) / b_norm
+            self._precondition(r, z, islands)
+            if it == 0:
+                p[:] = z
+            else:
+                z_ap, _ = top.dot2(z, ap, z, ap)
+                k.xpby(z, -z_ap / p_ap, p)
+            p_ap = top.matvec_dot(p, ap)
+            p_r, _ = top.dot2(p, r, p, r)
+            res = np.sqrt(k.cg_update(p_r / p_ap, p, ap, x, r, self._inv_diag64)) / b_norm
             it += 1
-            if res <= tol:
-                break
-            self._vcycle(r, z)
-            rz_new = k.dot(r, z)
-            k.xpby(z, rz_new / rz, p)
-            rz = rz_new
-        return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels))
+        return it, res
