@@ -77,7 +77,12 @@ def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
             remove_normal_disagreement=not args.no_normal_removal, max_normal_angle_deg=args.max_normal_angle,
             opening=not args.no_opening, opening_diameter_px=args.opening_size)
     except ValueError as err:
-        raise InputError(f"invalid removal option: {err}") from None
+        message = str(err)  # names the CleanupConfig field: say the option instead
+        for name, option in (("boundary_threshold", "--boundary-threshold"),
+                             ("max_normal_angle_deg", "--max-normal-angle"),
+                             ("opening_diameter_px", "--opening-size")):
+            message = message.replace(name, option)
+        raise InputError(f"invalid removal option: {message}") from None
     for name in ("lambda_data", "lambda_smooth"):
         if not getattr(args, name) > 0:
             raise InputError(f"--{name.replace('_', '-')} must be positive")
@@ -126,11 +131,8 @@ def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, d
         "solver": result.completion.report(),
         "timings": {**{k: round(v, 4) for k, v in result.timings.items()}, "read_inputs": round(t1 - t0, 4)},
     }
-    with stage("writing outputs"):
-        report["timings"]["write_outputs"] = None  # filled below; the report is the last file written
-        t3 = time.perf_counter()
+    with stage("writing outputs"):  # the report is the last file written, with its write time
         report = write_frame_outputs(out_dir, color, depth, result, intrinsics, report, truth=truth)
-        report["timings"]["write_outputs"] = round(time.perf_counter() - t3, 4)
     return report
 
 

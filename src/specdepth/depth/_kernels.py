@@ -345,42 +345,56 @@ def find_islands(diag, east, south, observed, theta, min_size):
     """The "islands" of a 5-point system: groups of pixels joined by strong couplings
     (a_pq^2 > theta^2 a_pp a_qq) that contain no observed pixel, of at least ``min_size``
     pixels. Their depth level is held only by weak couplings (the smoothness term): the mode
-    CG finds last. Arrays are padded (H + 2, W + 2). Union-find in one raster pass.
+    CG finds last. Arrays are padded (H + 2, W + 2). Union-find over the unobserved pixels only
+    (a group with a strong link to an observed pixel is pinned), so the cost follows the holes.
 
     Returns (pixels int64 (M,): flat padded indices of island pixels, label int64 (M,): their
     island 0..n-1, n)."""
     h, w = diag.shape
     t2 = theta * theta
     parent = np.arange(h * w)
+    pinned = np.zeros(h * w, dtype=np.bool_)
+    obs = observed.ravel()
+    d = diag.ravel()
     for v in range(1, h - 1):
         for u in range(1, w - 1):
             i = v * w + u
-            if u > 1:
-                a = east[v, u - 1]
-                if a * a > t2 * diag[v, u] * diag[v, u - 1]:
-                    ra, rb = _find(parent, i), _find(parent, i - 1)
+            if obs[i]:
+                continue
+            for side in range(4):
+                if side == 0:
+                    q, a = i - 1, east[v, u - 1]
+                elif side == 1:
+                    q, a = i - w, south[v - 1, u]
+                elif side == 2:
+                    q, a = i + 1, east[v, u]
+                else:
+                    q, a = i + w, south[v, u]
+                if not a * a > t2 * d[i] * d[q]:
+                    continue
+                if obs[q]:
+                    r = _find(parent, i)
+                    pinned[r] = True
+                elif q < i:  # each hole-hole edge once
+                    ra, rb = _find(parent, i), _find(parent, q)
                     if ra != rb:
-                        parent[max(ra, rb)] = min(ra, rb)
-            if v > 1:
-                a = south[v - 1, u]
-                if a * a > t2 * diag[v, u] * diag[v - 1, u]:
-                    ra, rb = _find(parent, i), _find(parent, i - w)
-                    if ra != rb:
-                        parent[max(ra, rb)] = min(ra, rb)
+                        lo, hi = min(ra, rb), max(ra, rb)
+                        parent[hi] = lo
+                        pinned[lo] = pinned[lo] or pinned[hi]
     size = np.zeros(h * w, dtype=np.int64)
-    pinned = np.zeros(h * w, dtype=np.bool_)
-    for v in range(1, h - 1):
-        for u in range(1, w - 1):
-            r = _find(parent, v * w + u)
-            parent[v * w + u] = r
-            size[r] += 1
-            if observed[v, u]:
-                pinned[r] = True
-    island_of = np.full(h * w, -1, dtype=np.int64)
-    n = 0
     count = 0
     for v in range(1, h - 1):
         for u in range(1, w - 1):
+            if not observed[v, u]:
+                r = _find(parent, v * w + u)
+                parent[v * w + u] = r
+                size[r] += 1
+    island_of = np.full(h * w, -1, dtype=np.int64)
+    n = 0
+    for v in range(1, h - 1):
+        for u in range(1, w - 1):
+            if observed[v, u]:
+                continue
             r = parent[v * w + u]
             if not pinned[r] and size[r] >= min_size:
                 if island_of[r] < 0:
@@ -392,10 +406,9 @@ def find_islands(diag, east, south, observed, theta, min_size):
     m = 0
     for v in range(1, h - 1):
         for u in range(1, w - 1):
-            r = parent[v * w + u]
-            if island_of[r] >= 0:
+            if not observed[v, u] and island_of[parent[v * w + u]] >= 0:
                 pixels[m] = v * w + u
-                label[m] = island_of[r]
+                label[m] = island_of[parent[v * w + u]]
                 m += 1
     return pixels, label, n
 

@@ -4,6 +4,8 @@ and a JSON report. Every file is written under a temporary name and renamed."""
 from __future__ import annotations
 
 import json
+import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +26,30 @@ def coverage(depth: np.ndarray) -> float:
     return float(np.mean(depth > 0))
 
 
+def unanchored_to_zero(completed: np.ndarray) -> np.ndarray:
+    """``completed`` with depth the mm PNG would store as 0 (below 0.5 mm, negatives included) set
+    to 0 = no depth. The solver leaves ~0 m (even slightly negative) in hole regions that no
+    observed depth reaches (e.g. a shiny object without any raw depth inside its boundaries);
+    zeroing them keeps the PNG, the .npy and the point cloud consistent and writable."""
+    return np.where(completed >= PNG_DEPTH_SCALE / 2, completed, 0.0).astype(np.float32)
+
+
+def json_safe(value):
+    """``value`` with NaN/inf floats (e.g. the metrics of an empty region) as None: strict JSON."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def write_json(path: Path, data: dict) -> None:
+    """Write ``data`` as strict JSON (NaN/inf become null). Atomic."""
+    text = json.dumps(json_safe(data), indent=2, allow_nan=False)
     with atomic_write(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        tmp.write_text(text + "\n")
 
 
 def write_frame_outputs(out_dir: Path, color: np.ndarray, raw: np.ndarray, result: CorrectionResult,
@@ -34,21 +57,26 @@ def write_frame_outputs(out_dir: Path, color: np.ndarray, raw: np.ndarray, resul
     """Write OUTPUT_FILES into ``out_dir`` (which must exist); returns the report as written.
 
     ``report`` is extended with coverage and the output list; ``truth`` (metres), when known,
-    adds a ground-truth panel to the figure.
+    adds a ground-truth panel to the figure. A ``report["timings"]`` dict gets "write_outputs"
+    (seconds spent writing the other files) before the report itself is written.
     """
-    write_depth_png(out_dir / "depth_completed.png", result.completed, PNG_DEPTH_SCALE)
-    write_depth_npy(out_dir / "depth_completed.npy", result.completed)
+    start = time.perf_counter()
+    completed = unanchored_to_zero(result.completed)
+    write_depth_png(out_dir / "depth_completed.png", completed, PNG_DEPTH_SCALE)
+    write_depth_npy(out_dir / "depth_completed.npy", completed)
     write_depth_png(out_dir / "depth_cleaned.png", result.cleaned, PNG_DEPTH_SCALE)
-    panels = [("raw", raw), ("cleaned", result.cleaned), ("completed", result.completed)]
+    panels = [("raw", raw), ("cleaned", result.cleaned), ("completed", completed)]
     if truth is not None:
         panels.append(("ground truth", truth))
     near, far = comparison_figure(out_dir / "comparison.png", color, panels)
-    points, colors = point_cloud(result.completed, intrinsics, color)
+    points, colors = point_cloud(completed, intrinsics, color)
     write_point_cloud_ply(out_dir / "cloud.ply", points, colors)
     report = dict(report)
     report["coverage"] = {"raw": coverage(raw), "cleaned": coverage(result.cleaned),
-                          "completed": coverage(result.completed)}
+                          "completed": coverage(completed)}
     report["figure_depth_range_m"] = [round(near, 4), round(far, 4)]
     report["outputs"] = {name: str(out_dir / name) for name in OUTPUT_FILES}
+    if isinstance(report.get("timings"), dict):
+        report["timings"] = {**report["timings"], "write_outputs": round(time.perf_counter() - start, 4)}
     write_json(out_dir / "report.json", report)
     return report
