@@ -29,14 +29,16 @@ def test_demo_writes_outputs_and_beats_a_measured_bound(tmp_path, capfd):
         raise AssertionError(f"metrics.json holds {constant}")
 
     metrics = json.loads((out / "metrics.json").read_text(), parse_constant=reject)
-    assert set(metrics) == {"all", "raw_holes", "raw_wrong", "objects"}
+    assert set(metrics) == {"all", "raw_holes", "wrong_patch", "objects"}
     holes = metrics["raw_holes"]
     assert holes["raw"]["count"] == 0 and holes["raw"]["rmse"] is None  # raw has no depth in its holes
     completed = holes["completed"]
     assert completed["count"] > 500  # measured 1187 hole pixels
     assert math.isfinite(completed["rmse"]) and completed["rmse"] < 0.012  # measured 5.8 mm
-    wrong = metrics["raw_wrong"]
-    assert wrong["completed"]["rmse"] < wrong["raw"]["rmse"]  # measured 11.9 mm vs 29.9 mm raw
+    wrong = metrics["wrong_patch"]  # the simulated reflection: a shiny face at the table's depth
+    assert wrong["raw"]["rmse"] > 0.03 and wrong["completed"]["rmse"] < wrong["raw"]["rmse"] / 5
+    # without the removal the optimisation keeps much of the wrong depth (thesis Fig. 39)
+    assert wrong["no_removal"]["rmse"] > 3 * wrong["completed"]["rmse"]
     assert metrics["all"]["completed"]["rmse"] < 0.010  # measured 4.4 mm
 
     depth = read_depth(out / "depth_completed.npy")

@@ -145,6 +145,10 @@ def print_summary(report: dict, out_dir: Path) -> None:
     console.print(f"solver: {s['method']}, {s['iterations']} iterations, {s['seconds']:.3f} s; "
                   f"coverage raw {100 * report['coverage']['raw']:.1f}% -> completed "
                   f"{100 * report['coverage']['completed']:.1f}%")
+    if s.get("unanchored_pixels"):
+        console.print(f"[yellow]warning:[/yellow] {s['unanchored_pixels']} pixels lie in regions no observed depth "
+                      "reaches (outlined by boundaries, no raw depth inside): their depth rests on the weak "
+                      "smoothness term only and may be far off")
     console.print(f"outputs in [bold]{out_dir}[/bold]: " + ", ".join(OUTPUT_FILES))
 
 

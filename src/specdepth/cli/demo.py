@@ -14,8 +14,9 @@ from specdepth.cli.checks import prepare_output_dir
 from specdepth.cli.complete import FrameFiles, complete_files, print_summary
 from specdepth.cli.console import console, stage
 from specdepth.eval.metrics import depth_metrics
-from specdepth.io import (write_boundaries_png, write_color, write_depth_exr, write_depth_png, write_normals_exr)
-from specdepth.pipeline import CorrectionConfig
+from specdepth.io import (read_depth, write_boundaries_png, write_color, write_depth_exr, write_depth_png,
+                          write_normals_exr)
+from specdepth.pipeline import CorrectionConfig, correct_depth
 from specdepth.pipeline.outputs import write_json
 from specdepth.synthetic import make_tabletop_scene
 
@@ -45,12 +46,13 @@ def write_example(inputs: Path, seed: int, width: int, height: int):
     return files, scene
 
 
-def evaluate(scene, raw, cleaned, completed) -> dict:
-    """Errors against the truth: everywhere, on the raw holes, on the wrong-depth patch."""
-    regions = {"all": None, "raw_holes": scene.hole_mask, "raw_wrong": scene.wrong_mask,
+def evaluate(scene, maps: dict) -> dict:
+    """Errors of each depth map in ``maps`` against the truth: everywhere, on the raw holes, on
+    the simulated wrong-depth (reflection) patch, on the objects."""
+    regions = {"all": None, "raw_holes": scene.hole_mask, "wrong_patch": scene.reflection_mask,
                "objects": scene.object_mask > 0}
-    return {name: {"raw": depth_metrics(raw, scene.depth, mask), "cleaned": depth_metrics(cleaned, scene.depth, mask),
-                   "completed": depth_metrics(completed, scene.depth, mask)} for name, mask in regions.items()}
+    return {region: {name: depth_metrics(depth, scene.depth, mask) for name, depth in maps.items()}
+            for region, mask in regions.items()}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -59,17 +61,20 @@ def run(args: argparse.Namespace) -> int:
     with stage(f"making the example (seed {args.seed}, {args.width}x{args.height})"):
         files, scene = write_example(inputs, args.seed, args.width, args.height)
     report = complete_files(files, out_dir, CorrectionConfig(), truth=scene.depth)
-    from specdepth.io import read_depth
 
     raw = read_depth(files.depth)
-    cleaned = read_depth(out_dir / "depth_cleaned.png")
-    completed = read_depth(out_dir / "depth_completed.npy")
-    metrics = evaluate(scene, raw, cleaned, completed)
+    with stage("baseline: the optimisation without wrong-depth removal (Zhang & Funkhouser)"):
+        baseline = correct_depth(raw, scene.normals, scene.boundary, scene.intrinsics,
+                                 CorrectionConfig(cleanup=None)).completed
+    maps = {"raw": raw, "cleaned": read_depth(out_dir / "depth_cleaned.png"),
+            "no_removal": baseline, "completed": read_depth(out_dir / "depth_completed.npy")}
+    metrics = evaluate(scene, maps)
     write_json(out_dir / "metrics.json", metrics)
     print_summary(report, out_dir)
-    console.print("error against ground truth (RMSE mm; raw and cleaned on their valid pixels):")
+    console.print("error against ground truth (RMSE mm; raw and cleaned on their valid pixels; "
+                  "no_removal = completion of the raw depth as it is):")
     for region, rows in metrics.items():
         cells = "  ".join(f"{name} {1000 * m['rmse']:.1f}" for name, m in rows.items() if m["count"])
-        console.print(f"  {region:>9}: {cells}")
+        console.print(f"  {region:>11}: {cells}")
     console.print(f"figure: [bold]{out_dir / 'comparison.png'}[/bold]; metrics: {out_dir / 'metrics.json'}")
     return 0

@@ -26,7 +26,14 @@ METHODS = ("multigrid", "direct")
 
 @dataclass
 class CompletionResult:
-    """depth: float32 (H, W) metres, every pixel filled; the rest describes the solve."""
+    """depth: float32 (H, W) metres, every pixel filled; the rest describes the solve.
+
+    unanchored: bool (H, W), pixels of regions that no observed depth reaches through the
+    normal term (bounded by boundaries and without raw depth: e.g. a shiny object with no depth
+    inside its outline). The energy ties them to the rest only by the weak smoothness term and
+    shrinks them towards 0 m when their normals disagree, so their depth is not to be trusted.
+    Found by the multigrid solver (None with the direct one).
+    """
 
     depth: np.ndarray
     method: str
@@ -35,10 +42,12 @@ class CompletionResult:
     residual: float = 0.0
     converged: bool = True
     timings: dict = field(default_factory=dict)
+    unanchored: np.ndarray | None = None
 
     def report(self) -> dict:
         return {"method": self.method, "seconds": round(self.seconds, 4), "iterations": self.iterations,
                 "relative_scaled_residual": self.residual, "converged": self.converged,
+                "unanchored_pixels": None if self.unanchored is None else int(self.unanchored.sum()),
                 "timings": {k: round(v, 4) for k, v in self.timings.items()}}
 
 
@@ -92,5 +101,7 @@ def complete_depth(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray 
     solver = _solvers.setdefault(system.shape, MultigridPCG())
     x, info = solver.solve(system, x0, tol=tol, max_iter=max_iter)
     t2 = time.perf_counter()
+    unanchored = info.island_mask if info.island_mask is not None else np.zeros(depth.shape, dtype=bool)
     return CompletionResult(x.astype(np.float32), method, t2 - t0, iterations=info.iterations, residual=info.residual,
-                            converged=info.converged, timings={"assemble": t1 - t0, "solve": t2 - t1})
+                            converged=info.converged, timings={"assemble": t1 - t0, "solve": t2 - t1},
+                            unanchored=unanchored)

@@ -80,13 +80,14 @@ class _Level:
 @dataclass
 class SolveInfo:
     """What the iterative solve did: CG iterations, final relative scaled residual, levels,
-    number of islands in the preconditioner."""
+    number of islands and their pixels (bool (H, W), or None when there are none)."""
 
     iterations: int
     residual: float
     converged: bool
     levels: int
     islands: int = 0
+    island_mask: np.ndarray | None = None
 
 
 class MultigridPCG:
@@ -198,7 +199,10 @@ class MultigridPCG:
             islands = (pixels, label, n_islands, shape, mean, gram_inv)
             more, res = self._fcg(x, b, r, b_norm, tol, max_iter - it, islands)
             it += more
-        return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), n_islands)
+        mask = np.zeros(x.size, dtype=bool)
+        mask[pixels] = True
+        return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), n_islands,
+                                           mask.reshape(x.shape)[_INNER])
 
     def _precondition(self, r: np.ndarray, z: np.ndarray, islands: tuple | None) -> None:
         top = self._levels[0]

@@ -38,8 +38,7 @@ def comparison_figure(path: str | Path, color: np.ndarray | None, depths: list[t
             ax.set_title(label, fontsize=9)
             continue
         masked = np.ma.masked_where(~(data > 0), data)
-        cm = matplotlib.colormaps[cmap].copy()
-        cm.set_bad("black")
+        cm = matplotlib.colormaps[cmap].with_extremes(bad="black")
         image = ax.imshow(masked, cmap=cm, vmin=near, vmax=far, interpolation="nearest")
         ax.set_title(f"{label} ({100.0 * np.mean(data > 0):.0f}% valid)", fontsize=9)
     if image is not None:
