@@ -414,70 +414,49 @@ def find_islands(diag, east, south, observed, theta, min_size):
 
 
 @nb.njit(**_OPTS)
-def island_basis(diag, east, south, pixels, label, n, x, shape, mean, gram_inv):
-    """Two vectors per island, z1 = 1_i and z2 = 1_i (x - m_i) (its level and its scale, x the
-    current iterate: the normal term is scale-invariant, so the slow mode is the island's own
-    shape scaled), and the inverses of their 2x2 Galerkin matrices Z^T A Z (couplings between
-    islands are weak by construction and left out). Fills shape (M,) = x at the island pixels,
-    mean (n,), gram_inv (n, 3) as (g00, g01, g11) of the inverse."""
+def island_system(diag, east, south, x, b, pixels):
+    """The sub-system of the island pixels with the rest held fixed: A_II x_I = b_I - A_IO x_O,
+    as CSR arrays (indptr, indices, data) over the M island pixels, and its right-hand side.
+    Arrays are padded (H + 2, W + 2); pixels are flat padded indices."""
     h, w = x.shape
     xf = x.ravel()
-    size = np.zeros(n)
-    mean[:] = 0.0
-    where = np.full(h * w, -1, dtype=np.int64)  # pixel -> island, for the neighbour test
+    bf = b.ravel()
+    where = np.full(h * w, -1, dtype=np.int64)
     for m in range(pixels.size):
+        where[pixels[m]] = m
+    m_count = pixels.size
+    indptr = np.zeros(m_count + 1, dtype=np.int64)
+    indices = np.empty(5 * m_count, dtype=np.int64)
+    data = np.empty(5 * m_count)
+    rhs = np.empty(m_count)
+    nnz = 0
+    for m in range(m_count):
         p = pixels[m]
-        shape[m] = xf[p]
-        mean[label[m]] += xf[p]
-        size[label[m]] += 1.0
-        where[p] = label[m]
-    for i in range(n):
-        mean[i] /= max(size[i], 1.0)
-    gram = np.zeros((n, 3))
-    for m in range(pixels.size):
-        p = pixels[m]
-        i = label[m]
         v, u = p // w, p % w
-        z2p = xf[p] - mean[i]
-        az1 = diag[v, u]  # (A z1)(p) and (A z2)(p), z restricted to island i
-        az2 = diag[v, u] * z2p
-        for dv, du in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-            q = (v + dv) * w + u + du
-            if where[q] != i:
+        indices[nnz] = m
+        data[nnz] = diag[v, u]
+        nnz += 1
+        r = bf[p]
+        for side in range(4):
+            if side == 0:
+                q, a = p - 1, east[v, u - 1]
+            elif side == 1:
+                q, a = p + 1, east[v, u]
+            elif side == 2:
+                q, a = p - w, south[v - 1, u]
+            else:
+                q, a = p + w, south[v, u]
+            if a == 0.0:
                 continue
-            a = east[v, min(u, u + du)] if dv == 0 else south[min(v, v + dv), u]
-            az1 += a
-            az2 += a * (xf[q] - mean[i])
-        gram[i, 0] += az1
-        gram[i, 1] += z2p * az1
-        gram[i, 2] += z2p * az2
-    for i in range(n):
-        g0, g1, g2 = gram[i, 0], gram[i, 1], gram[i, 2]
-        det = g0 * g2 - g1 * g1
-        if g0 > 0.0 and det > 1e-12 * g0 * g2:
-            gram_inv[i, 0], gram_inv[i, 1], gram_inv[i, 2] = g2 / det, -g1 / det, g0 / det
-        else:  # the island is flat in x: keep its level only
-            gram_inv[i, 0], gram_inv[i, 1], gram_inv[i, 2] = (1.0 / g0 if g0 > 0.0 else 0.0), 0.0, 0.0
-
-
-@nb.njit(**_OPTS)
-def island_project_add(pixels, label, n, shape, mean, gram_inv, r, z):
-    """z += Z (Z^T A Z)^-1 Z^T r for the island basis of ``island_basis``: the exact minimiser
-    over the islands' levels and scales, added to a correction."""
-    rf = r.ravel()
-    zf = z.ravel()
-    proj = np.zeros((n, 2))
-    for m in range(pixels.size):
-        i = label[m]
-        proj[i, 0] += rf[pixels[m]]
-        proj[i, 1] += (shape[m] - mean[i]) * rf[pixels[m]]
-    for i in range(n):
-        a = gram_inv[i, 0] * proj[i, 0] + gram_inv[i, 1] * proj[i, 1]
-        b = gram_inv[i, 1] * proj[i, 0] + gram_inv[i, 2] * proj[i, 1]
-        proj[i, 0], proj[i, 1] = a, b
-    for m in range(pixels.size):
-        i = label[m]
-        zf[pixels[m]] += proj[i, 0] + proj[i, 1] * (shape[m] - mean[i])
+            if where[q] >= 0:
+                indices[nnz] = where[q]
+                data[nnz] = a
+                nnz += 1
+            else:
+                r -= a * xf[q]
+        rhs[m] = r
+        indptr[m + 1] = nnz
+    return indptr, indices[:nnz], data[:nnz], rhs
 
 
 def _make_vector_ops(parallel: bool):

@@ -13,9 +13,10 @@ applications, hence flexible CG outside. Red-black Gauss-Seidel smooths; the coa
 Convergence is judged on the diagonally scaled residual relative to the right-hand side, with
 a tight default (1e-8): the diagonal spans ~1e-6 (smoothness only) to 1e6 (observed pixels).
 "Islands" -- regions joined to the observed depth only by the weak smoothness term, such as an
-object cut off by its boundary inside a hole -- have a level and scale that CG finds last (a
-residual of 1e-7 was still 174 mm away from the exact minimiser): once their shape has
-converged, their level and scale join the preconditioner as an exact coarse space.
+object cut off by its boundary inside a hole -- have modes that CG finds last and that the
+residual barely shows (a residual of 1e-7 was still 174 mm from the exact minimiser; a
+two-vector level-and-scale coarse space for them still left 120 mm at 1e-8): after CG, each
+island's own sub-system is solved exactly with the rest held fixed, then CG re-converges.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from specdepth.depth import _kernels as k
 from specdepth.depth.energy import StencilSystem
@@ -36,7 +39,8 @@ _INNER = (slice(1, -1), slice(1, -1))
 _CYCLE_DTYPE = np.float32
 _ISLAND_THETA = 1e-4  # couplings weaker than this (relative) do not join pixels into one region
 _ISLAND_MIN_PIXELS = 16  # smaller islands are fixed by the smoother
-_ISLAND_AFTER = 1e-5  # residual at which an island's shape is resolved (its level and scale are not)
+_ISLAND_EARLY_TOL = 1e-5  # residual at which the islands' surroundings are close enough to solve them
+_ISLAND_ROUNDS = 3  # island solve + CG rounds; the second normally finds nothing left to do
 
 
 class _Level:
@@ -107,7 +111,8 @@ class MultigridPCG:
         while h * w > _COARSEST_PIXELS:
             h, w = (h + 1) // 2, (w + 1) // 2
             self._levels.append(_Level(h, w))
-        self._p, self._z, self._ap, self._x, self._r = (np.zeros_like(self._levels[0].x) for _ in range(5))
+        # the CG vectors stay float64 whatever the cycle's precision
+        self._p, self._z, self._ap, self._x, self._r = (np.zeros(self._levels[0].x.shape) for _ in range(5))
         n = h * w
         self._coarse_factor = np.zeros((n, n))
         self._coarse_jacobi, self._coarse_rhs, self._coarse_sol = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -187,33 +192,42 @@ class MultigridPCG:
         b = np.zeros_like(x)
         b[_INNER], x[_INNER] = system.rhs, x0
         b_norm = np.sqrt(k.scaled_norm2(b, self._inv_diag64)) or 1.0
-        pixels, label, n_islands = k.find_islands(top.diag64, top.east64, top.south64, b > 0, _ISLAND_THETA,
-                                                  _ISLAND_MIN_PIXELS)
-        if not n_islands:
-            it, res = self._fcg(x, b, r, b_norm, tol, max_iter)
-            return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), 0)
-        it, res = self._fcg(x, b, r, b_norm, max(tol, _ISLAND_AFTER), max_iter)
-        if res > tol:
-            shape, mean, gram_inv = np.zeros(pixels.size), np.zeros(n_islands), np.zeros((n_islands, 3))
-            k.island_basis(top.diag64, top.east64, top.south64, pixels, label, n_islands, x, shape, mean, gram_inv)
-            islands = (pixels, label, n_islands, shape, mean, gram_inv)
-            more, res = self._fcg(x, b, r, b_norm, tol, max_iter - it, islands)
+        pixels, _, n_islands = k.find_islands(top.diag64, top.east64, top.south64, b > 0, _ISLAND_THETA,
+                                              _ISLAND_MIN_PIXELS)
+        # CG's residual cannot vouch for the islands' depth (their modes are nearly invisible in
+        # it): once the rest is roughly right, solve them exactly given the rest (which they
+        # barely move), converge, and check once more.
+        it, res = self._fcg(x, b, r, b_norm, max(tol, _ISLAND_EARLY_TOL) if n_islands else tol, max_iter)
+        for _ in range(_ISLAND_ROUNDS if n_islands else 0):
+            self._solve_islands(pixels, x, b)
+            more, res = self._fcg(x, b, r, b_norm, tol, max_iter - it)
             it += more
+            if more == 0:
+                break
         mask = np.zeros(x.size, dtype=bool)
         mask[pixels] = True
         return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), n_islands,
                                            mask.reshape(x.shape)[_INNER])
 
-    def _precondition(self, r: np.ndarray, z: np.ndarray, islands: tuple | None) -> None:
+    def _solve_islands(self, pixels: np.ndarray, x: np.ndarray, b: np.ndarray) -> None:
+        """x_I = A_II^-1 (b_I - A_IO x_O) over all island pixels, by sparse LU (islands are a few
+        thousand pixels at most; Jacobi scaling for the 1e-6..1e6 diagonal)."""
+        top = self._levels[0]
+        indptr, indices, data, rhs = k.island_system(top.diag64, top.east64, top.south64, x, b, pixels)
+        a = sp.csr_matrix((data, indices, indptr), shape=(pixels.size, pixels.size))
+        s = 1.0 / np.sqrt(a.diagonal())
+        a = sp.diags(s) @ a @ sp.diags(s)
+        x.ravel()[pixels] = s * spla.spsolve(a.tocsc(), s * rhs)
+
+    def _precondition(self, r: np.ndarray, z: np.ndarray) -> None:
+        """z ~ A^-1 r: one cycle in the cycle's precision (r and z are float64)."""
         top = self._levels[0]
         top.b[:] = r
         self._cycle(0, top.b, top.x)
         z[:] = top.x
-        if islands is not None:
-            k.island_project_add(*islands, r, z)
 
     def _fcg(self, x: np.ndarray, b: np.ndarray, r: np.ndarray, b_norm: float, tol: float,
-             max_iter: int, islands: tuple | None = None) -> tuple[int, float]:
+             max_iter: int) -> tuple[int, float]:
         """Flexible CG (one-vector orthogonalisation) on padded x, in place, until the relative
         scaled residual <= tol. Returns (iterations, residual)."""
         top = self._levels[0]
@@ -223,7 +237,7 @@ class MultigridPCG:
         it = 0
         p_ap = 0.0
         while res > tol and it < max_iter:
-            self._precondition(r, z, islands)
+            self._precondition(r, z)
             if it == 0:
                 p[:] = z
             else:
