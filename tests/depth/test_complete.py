@@ -12,10 +12,12 @@ def _hole_rmse(a, b, holes):
     return float(np.sqrt(np.mean((a[holes].astype(np.float64) - b[holes]) ** 2)))
 
 
-@pytest.mark.parametrize("kind", ["holes", "large_hole", "sparse"])
-@pytest.mark.parametrize("seed", [0, 1])
-def test_multigrid_matches_exact_minimiser(kind, seed):
-    case = make_solver_case(kind, 212, 120, seed)
+@pytest.mark.parametrize("kind, noisy", [("holes", False), ("holes", True), ("large_hole", False), ("sparse", False)])
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_multigrid_matches_exact_minimiser(kind, noisy, seed):
+    """Seed 4 has a 15-pixel cluster of boundary pixels held only by weak couplings: with a
+    residual of 1e-11 it was still 8 mm off until every island got its exact sub-solve."""
+    case = make_solver_case(kind, 212, 120, seed, noisy=noisy)
     fast = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics)
     exact = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, method="direct")
     holes = ~case.observed

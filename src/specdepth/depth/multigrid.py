@@ -38,7 +38,7 @@ _V_OVERCORRECTION = 1.8  # plain aggregation under-corrects smooth errors by abo
 _INNER = (slice(1, -1), slice(1, -1))
 _CYCLE_DTYPE = np.float32
 _ISLAND_THETA = 1e-4  # couplings weaker than this (relative) do not join pixels into one region
-_ISLAND_MIN_PIXELS = 16  # smaller islands are fixed by the smoother
+_ISLAND_MIN_PIXELS = 1  # even a few pixels can sit centimetres off with a residual of 1e-11
 _ISLAND_EARLY_TOL = 1e-5  # residual at which the islands' surroundings are close enough to solve them
 _ISLAND_ROUNDS = 3  # island solve + CG rounds; the second normally finds nothing left to do
 
