@@ -139,6 +139,7 @@ residual_restrict_ser, prolong_add_ser = _make_transfer(False)
 
 @nb.njit(parallel=True, fastmath=True, **_OPTS)
 def dot(a, b):
+    """a . b over the interior."""
     h, w = a.shape
     s = 0.0
     for v in nb.prange(1, h - 1):
@@ -457,55 +458,3 @@ def island_system(diag, east, south, x, b, pixels):
         rhs[m] = r
         indptr[m + 1] = nnz
     return indptr, indices[:nnz], data[:nnz], rhs
-
-
-def _make_vector_ops(parallel: bool):
-    rng = nb.prange if parallel else range
-    jit = nb.njit(parallel=parallel, **_OPTS)
-    jit_sum = nb.njit(parallel=parallel, fastmath=True, **_OPTS)
-
-    @jit
-    def matvec(diag, east, south, x, y):
-        """y = A x on the interior."""
-        h, w = x.shape
-        for v in rng(1, h - 1):
-            for u in range(1, w - 1):
-                y[v, u] = (diag[v, u] * x[v, u] + east[v, u] * x[v, u + 1] + east[v, u - 1] * x[v, u - 1]
-                           + south[v, u] * x[v + 1, u] + south[v - 1, u] * x[v - 1, u])
-
-    @jit_sum
-    def dot2(a, b, c, d):
-        """(a . b, c . d) over the interior in one pass."""
-        h, w = a.shape
-        s = 0.0
-        t = 0.0
-        for v in rng(1, h - 1):
-            for u in range(1, w - 1):
-                s += a[v, u] * b[v, u]
-                t += c[v, u] * d[v, u]
-        return s, t
-
-    @jit_sum
-    def axpy_norm(alpha, x, y, out):
-        """out = y + alpha x; returns |out|^2."""
-        h, w = x.shape
-        s = 0.0
-        for v in rng(1, h - 1):
-            for u in range(1, w - 1):
-                out[v, u] = y[v, u] + alpha * x[v, u]
-                s += out[v, u] * out[v, u]
-        return s
-
-    @jit
-    def combine(alpha, x, beta, y, out):
-        """out = alpha x + beta y."""
-        h, w = x.shape
-        for v in rng(1, h - 1):
-            for u in range(1, w - 1):
-                out[v, u] = alpha * x[v, u] + beta * y[v, u]
-
-    return matvec, dot2, axpy_norm, combine
-
-
-matvec_par, dot2_par, axpy_norm_par, combine_par = _make_vector_ops(True)
-matvec_ser, dot2_ser, axpy_norm_ser, combine_ser = _make_vector_ops(False)

@@ -1,22 +1,23 @@
-"""Flexible CG preconditioned by an aggregation multigrid K-cycle, for 5-point systems.
+"""Flexible CG preconditioned by an aggregation multigrid V-cycle, for 5-point systems.
 
 Why this solver: the depth-completion system is a 5-point stencil on the image grid whose
 2x2-aggregated Galerkin coarsening is again a 5-point stencil, so the whole hierarchy costs
-about 4/3 of the fine grid. Piecewise-constant aggregation alone gives a V-cycle whose
-iteration count grows with the image size (17 CG iterations at 1280x720 where 424x240 took
-10; 77 with a large hole), so the coarse corrections on the larger levels are accelerated by
-two Krylov steps (Notay & Vassilevski's K-cycle, as in AGMG); small levels use a plain V-cycle
-with an over-corrected coarse step. The K-cycle makes the preconditioner vary slightly between
-applications, hence flexible CG outside. Red-black Gauss-Seidel smooths; the coarsest grid
-(at most 160 pixels) is solved by dense Cholesky.
+about 4/3 of the fine grid. Red-black Gauss-Seidel smooths; the coarse correction is scaled up
+(piecewise-constant aggregation under-corrects smooth errors by about half; 1.8 halved the
+iterations); the coarsest grid (at most 160 pixels) is solved by dense Cholesky. The cycle
+runs in float32 (it is memory-bound and need not be exact) while CG stays in float64, hence
+flexible CG. A K-cycle (Krylov-accelerated coarse corrections, as in AGMG) was tried: it cut
+iterations at 1280x720 (sparse data 43 -> 18) but cost more time than it saved on typical
+frames at every size, so it is not used.
 
 Convergence is judged on the diagonally scaled residual relative to the right-hand side, with
 a tight default (1e-8): the diagonal spans ~1e-6 (smoothness only) to 1e6 (observed pixels).
 "Islands" -- regions joined to the observed depth only by the weak smoothness term, such as an
-object cut off by its boundary inside a hole -- have modes that CG finds last and that the
-residual barely shows (a residual of 1e-7 was still 174 mm from the exact minimiser; a
-two-vector level-and-scale coarse space for them still left 120 mm at 1e-8): after CG, each
-island's own sub-system is solved exactly with the rest held fixed, then CG re-converges.
+object cut off by its boundary inside a hole, or a few boundary pixels -- have modes that CG
+finds last and that the residual barely shows (a residual of 1e-7 was still 174 mm from the
+exact minimiser; a 15-pixel island was 8 mm off at 1e-11): they are found by a union-find on
+the strong couplings, and each island's own sub-system is solved exactly with the rest held
+fixed (it barely moves the rest), then CG re-converges.
 """
 
 from __future__ import annotations
@@ -32,8 +33,6 @@ from specdepth.depth.energy import StencilSystem
 
 _PARALLEL_MIN_PIXELS = 20_000  # below this, starting threads costs more than it saves
 _COARSEST_PIXELS = 160  # dense Cholesky at or below this size
-_KRYLOV_MIN_PIXELS = 10_000  # levels at least this big get K-cycle (Krylov) coarse corrections
-_KRYLOV_TRIGGER = 0.25  # second Krylov step only when the first left > 25 % of the residual
 _V_OVERCORRECTION = 1.8  # plain aggregation under-corrects smooth errors by about half
 _INNER = (slice(1, -1), slice(1, -1))
 _CYCLE_DTYPE = np.float32
@@ -46,9 +45,7 @@ _ISLAND_ROUNDS = 3  # island solve + CG rounds; the second normally finds nothin
 class _Level:
     """Padded (H + 2, W + 2) buffers of one grid: the operator in float64 (for the Galerkin
     sums, where float32 would drop the small smoothness couplings beside 1e6 data weights),
-    its float32 copy for the cycle (the preconditioner is memory-bound and need not be exact:
-    CG outside stays in float64), right-hand side, correction, and the Krylov vectors of a
-    K-cycle step on this level."""
+    its float32 copy for the cycle, right-hand side and correction."""
 
     def __init__(self, h: int, w: int):
         self.shape = (h, w)
@@ -56,18 +53,11 @@ class _Level:
         self.east64, self.south64 = np.zeros((h + 2, w + 2)), np.zeros((h + 2, w + 2))
         z = lambda: np.zeros((h + 2, w + 2), dtype=_CYCLE_DTYPE)  # noqa: E731
         self.diag, self.inv_diag, self.east, self.south, self.x, self.b = z(), z(), z(), z(), z(), z()
-        self.krylov = h * w >= _KRYLOV_MIN_PIXELS
-        if self.krylov:
-            self.c1, self.v1, self.c2, self.v2, self.rt = z(), z(), z(), z(), z()
         par = h * w >= _PARALLEL_MIN_PIXELS
         self.par = par
         self._residual_restrict = k.residual_restrict_par if par else k.residual_restrict_ser
-        self._prolong_add = k.prolong_add_par if par else k.prolong_add_ser
+        self.prolong_add = k.prolong_add_par if par else k.prolong_add_ser
         self._smooth = k.gauss_seidel_par if par else k.gauss_seidel_ser
-        self._matvec = k.matvec_par if par else k.matvec_ser
-        self.dot2 = k.dot2_par if par else k.dot2_ser
-        self.axpy_norm = k.axpy_norm_par if par else k.axpy_norm_ser
-        self.combine = k.combine_par if par else k.combine_ser
         self.matvec_dot = lambda x, y: (k.matvec_dot_par if par else k.matvec_dot_ser)(
             self.diag64, self.east64, self.south64, x, y)
 
@@ -76,9 +66,6 @@ class _Level:
 
     def residual_restrict(self, b: np.ndarray, x: np.ndarray, coarse_b: np.ndarray) -> None:
         self._residual_restrict(self.diag, self.east, self.south, x, b, coarse_b)
-
-    def matvec(self, x: np.ndarray, y: np.ndarray) -> None:
-        self._matvec(self.diag, self.east, self.south, x, y)
 
 
 @dataclass
@@ -97,12 +84,14 @@ class SolveInfo:
 class MultigridPCG:
     """Solver for one grid size; its buffers are allocated once and reused across frames.
 
-    pre_sweeps/post_sweeps: red-black Gauss-Seidel sweeps per level.
+    pre_sweeps/post_sweeps: red-black Gauss-Seidel sweeps per level; coarse_scale: factor on
+    the prolonged coarse correction (an exact coarsest solve is added as it is).
     """
 
-    def __init__(self, pre_sweeps: int = 1, post_sweeps: int = 1):
+    def __init__(self, pre_sweeps: int = 1, post_sweeps: int = 1, coarse_scale: float = _V_OVERCORRECTION):
         self.pre_sweeps = pre_sweeps
         self.post_sweeps = post_sweeps
+        self.coarse_scale = coarse_scale
         self._levels: list[_Level] = []
 
     def _allocate(self, shape: tuple[int, int]) -> None:
@@ -139,7 +128,8 @@ class MultigridPCG:
         x[_INNER] = (self._coarse_sol * self._coarse_jacobi).reshape(last.shape)
 
     def _cycle(self, i: int, b: np.ndarray, x: np.ndarray) -> None:
-        """x ~ A_i^-1 b on level i (x overwritten): smooth, coarse correction, smooth."""
+        """x ~ A_i^-1 b on level i (x overwritten): smooth, coarse correction, smooth. The
+        pre-smoother relaxes red then black, the post-smoother black then red: symmetric."""
         levels = self._levels
         if i == len(levels) - 1:
             self._coarsest_solve(b, x)
@@ -148,40 +138,9 @@ class MultigridPCG:
         x[:] = 0.0
         lvl.smooth(b, x, 0, self.pre_sweeps)
         lvl.residual_restrict(b, x, coarse.b)
-        if coarse.krylov and i + 1 < len(levels) - 1:
-            scale = self._krylov_correction(i + 1)
-            lvl._prolong_add(coarse.x, x, scale)
-        else:
-            self._cycle(i + 1, coarse.b, coarse.x)
-            lvl._prolong_add(coarse.x, x, 1.0 if i + 1 == len(levels) - 1 else _V_OVERCORRECTION)
+        self._cycle(i + 1, coarse.b, coarse.x)
+        lvl.prolong_add(coarse.x, x, 1.0 if i + 1 == len(levels) - 1 else self.coarse_scale)
         lvl.smooth(b, x, 1, self.post_sweeps)
-
-    def _krylov_correction(self, i: int) -> float:
-        """Level i's correction e ~ A_i^-1 b_i by at most two flexible-CG steps preconditioned
-        by the cycle of level i; left in level i's x. Returns the prolongation scale (1)."""
-        lvl = self._levels[i]
-        b = lvl.b
-        self._cycle(i, b, lvl.c1)
-        lvl.matvec(lvl.c1, lvl.v1)
-        rho1, alpha1 = lvl.dot2(lvl.c1, lvl.v1, lvl.c1, b)
-        if rho1 <= 0.0:
-            lvl.x[:] = 0.0
-            return 1.0
-        b_norm2, _ = lvl.dot2(b, b, b, b)
-        rt_norm2 = lvl.axpy_norm(-alpha1 / rho1, lvl.v1, b, lvl.rt)
-        if rt_norm2 <= _KRYLOV_TRIGGER ** 2 * b_norm2:
-            lvl.combine(alpha1 / rho1, lvl.c1, 0.0, lvl.c1, lvl.x)
-            return 1.0
-        self._cycle(i, lvl.rt, lvl.c2)
-        lvl.matvec(lvl.c2, lvl.v2)
-        gamma, beta = lvl.dot2(lvl.c2, lvl.v1, lvl.c2, lvl.v2)
-        alpha2, _ = lvl.dot2(lvl.c2, lvl.rt, lvl.c2, lvl.rt)
-        rho2 = beta - gamma * gamma / rho1
-        if rho2 <= 0.0:
-            lvl.combine(alpha1 / rho1, lvl.c1, 0.0, lvl.c1, lvl.x)
-            return 1.0
-        lvl.combine(alpha1 / rho1 - gamma * alpha2 / (rho1 * rho2), lvl.c1, alpha2 / rho2, lvl.c2, lvl.x)
-        return 1.0
 
     def solve(self, system: StencilSystem, x0: np.ndarray, tol: float = 1e-8,
               max_iter: int = 300) -> tuple[np.ndarray, SolveInfo]:
@@ -241,10 +200,10 @@ class MultigridPCG:
             if it == 0:
                 p[:] = z
             else:
-                z_ap, _ = top.dot2(z, ap, z, ap)
+                z_ap = k.dot(z, ap)
                 k.xpby(z, -z_ap / p_ap, p)
             p_ap = top.matvec_dot(p, ap)
-            p_r, _ = top.dot2(p, r, p, r)
+            p_r = k.dot(p, r)
             res = np.sqrt(k.cg_update(p_r / p_ap, p, ap, x, r, self._inv_diag64)) / b_norm
             it += 1
         return it, res
