@@ -33,6 +33,8 @@ def test_isolated_object_in_a_large_hole_is_not_left_behind():
     exact = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, method="direct")
     fast = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics)
     assert _hole_rmse(fast.depth, exact.depth, ~case.observed) <= 0.5e-3
+    # the object is reported as unanchored: inside the hole and outlined by its boundary
+    assert fast.unanchored.sum() > 500 and not fast.unanchored[case.observed].any()
 
 
 def test_completion_recovers_analytic_depth_in_holes():

@@ -4,8 +4,9 @@ Minimises the energy of :mod:`specdepth.depth.energy` (same rows and weight sema
 released depth2depth: lambda_D = 1000, lambda_S = 0.001, lambda_N = 1 by default, boundary
 weight (1 - p)^3). Two solvers of the same normal equations:
 
-- ``"multigrid"`` (default): CG preconditioned by a geometric multigrid V-cycle, warm-started
-  from a nearest-neighbour fill; tens of milliseconds at 424x240.
+- ``"multigrid"`` (default): flexible CG preconditioned by an aggregation multigrid V-cycle,
+  warm-started from a nearest-neighbour fill, with exact sub-solves for the regions only the
+  smoothness term holds (see :mod:`specdepth.depth.multigrid`); ~0.04 s at 424x240.
 - ``"direct"``: the exact minimiser by sparse LU (SuperLU); the reference, seconds.
 """
 
@@ -101,7 +102,6 @@ def complete_depth(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray 
     solver = _solvers.setdefault(system.shape, MultigridPCG())
     x, info = solver.solve(system, x0, tol=tol, max_iter=max_iter)
     t2 = time.perf_counter()
-    unanchored = info.island_mask if info.island_mask is not None else np.zeros(depth.shape, dtype=bool)
     return CompletionResult(x.astype(np.float32), method, t2 - t0, iterations=info.iterations, residual=info.residual,
                             converged=info.converged, timings={"assemble": t1 - t0, "solve": t2 - t1},
-                            unanchored=unanchored)
+                            unanchored=info.island_mask)
