@@ -64,6 +64,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lambda-normal", type=float, default=1.0, help="normal weight lambda_N (default 1)")
     p.add_argument("--solver", choices=METHODS, default="multigrid",
                    help="multigrid (fast, default) or direct (exact sparse LU, slow)")
+    p.add_argument("--tolerance", type=float, default=1e-8, metavar="T",
+                   help="multigrid stop: relative diagonally scaled residual (default 1e-8; 1e-7 was at most "
+                        "0.06 mm from the exact minimiser in our tests and took 2-4 fewer iterations)")
     p.add_argument("--scale-intrinsics", action="store_true",
                    help="rescale intrinsics given for another resolution to the depth's")
     p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
@@ -89,7 +92,9 @@ def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
     if args.lambda_normal < 0:
         raise InputError("--lambda-normal must not be negative")
     weights = CompletionWeights(data=args.lambda_data, smoothness=args.lambda_smooth, normal=args.lambda_normal)
-    return CorrectionConfig(cleanup=cleanup, weights=weights, solver=args.solver)
+    if not 0 < args.tolerance < 1:
+        raise InputError(f"--tolerance must be between 0 and 1, got {args.tolerance}")
+    return CorrectionConfig(cleanup=cleanup, weights=weights, solver=args.solver, tolerance=args.tolerance)
 
 
 def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, depth_scale: float = 0.001,
