@@ -121,7 +121,6 @@ def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, d
             result = correct_depth(depth, normals, boundaries, intrinsics, config)
         except ValueError as err:
             raise InputError(f"{files.depth}: {err}") from None
-    t2 = time.perf_counter()
     report = {
         "specdepth_version": __version__,
         "inputs": {name: str(p) for name, p in zip(("color", "depth", "intrinsics", "normals", "boundaries"),
