@@ -29,11 +29,12 @@ METHODS = ("multigrid", "direct")
 class CompletionResult:
     """depth: float32 (H, W) metres, every pixel filled; the rest describes the solve.
 
-    unanchored: bool (H, W), pixels of regions that no observed depth reaches through the
-    normal term (bounded by boundaries and without raw depth: e.g. a shiny object with no depth
-    inside its outline). The energy ties them to the rest only by the weak smoothness term and
-    shrinks them towards 0 m when their normals disagree, so their depth is not to be trusted.
-    Found by the multigrid solver (None with the direct one).
+    unanchored: bool (H, W), pixels with normals in regions that no observed depth reaches
+    through the normal term (bounded by boundaries and without raw depth: e.g. a shiny object
+    with no depth inside its outline). The energy ties them to the rest only by the weak
+    smoothness term and shrinks them towards 0 m when their normals disagree, so their depth is
+    not to be trusted. (Such regions without normals are filled by smoothness alone, which is
+    well defined, and are not counted.) Found by the multigrid solver (None with the direct one).
     """
 
     depth: np.ndarray
@@ -50,6 +51,13 @@ class CompletionResult:
                 "relative_scaled_residual": self.residual, "converged": self.converged,
                 "unanchored_pixels": None if self.unanchored is None else int(self.unanchored.sum()),
                 "timings": {k: round(v, 4) for k, v in self.timings.items()}}
+
+
+def _has_normal_rows(normals: np.ndarray, boundary: np.ndarray | None) -> np.ndarray:
+    """Pixels whose normal-term rows have a non-zero weight (normal facing the camera, not a
+    certain boundary): bool (H, W)."""
+    rows = normals[..., 2] < 0
+    return rows if boundary is None else rows & (boundary < 1.0)
 
 
 def nearest_fill(depth: np.ndarray) -> np.ndarray:
@@ -104,4 +112,4 @@ def complete_depth(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray 
     t2 = time.perf_counter()
     return CompletionResult(x.astype(np.float32), method, t2 - t0, iterations=info.iterations, residual=info.residual,
                             converged=info.converged, timings={"assemble": t1 - t0, "solve": t2 - t1},
-                            unanchored=info.island_mask)
+                            unanchored=info.island_mask & _has_normal_rows(normals, boundary))
