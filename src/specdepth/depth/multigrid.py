@@ -157,8 +157,9 @@ class MultigridPCG:
         # it): once the rest is roughly right, solve them exactly given the rest (which they
         # barely move), converge, and check once more.
         it, res = self._fcg(x, b, r, b_norm, max(tol, _ISLAND_EARLY_TOL) if n_islands else tol, max_iter)
+        factor = None
         for _ in range(_ISLAND_ROUNDS if n_islands else 0):
-            self._solve_islands(pixels, x, b)
+            factor = self._solve_islands(pixels, x, b, factor)
             more, res = self._fcg(x, b, r, b_norm, tol, max_iter - it)
             it += more
             if more == 0:
@@ -168,16 +169,22 @@ class MultigridPCG:
         return x[_INNER].copy(), SolveInfo(it, float(res), bool(res <= tol), len(self._levels), n_islands,
                                            mask.reshape(x.shape)[_INNER])
 
-    def _solve_islands(self, pixels: np.ndarray, x: np.ndarray, b: np.ndarray) -> None:
+    def _solve_islands(self, pixels: np.ndarray, x: np.ndarray, b: np.ndarray, factor=None):
         """x_I = A_II^-1 (b_I - A_IO x_O) over all island pixels, by sparse LU (islands are small
         next to the image: 10,520 pixels for a 40 % hole at 1280x720; Jacobi scaling for the
-        1e-6..1e6 diagonal)."""
+        1e-6..1e6 diagonal). A_II is the same every round: pass back the returned factor."""
         top = self._levels[0]
         indptr, indices, data, rhs = k.island_system(top.diag64, top.east64, top.south64, x, b, pixels)
-        a = sp.csr_matrix((data, indices, indptr), shape=(pixels.size, pixels.size))
-        s = 1.0 / np.sqrt(a.diagonal())
-        a = sp.diags(s) @ a @ sp.diags(s)
-        x.ravel()[pixels] = s * spla.spsolve(a.tocsc(), s * rhs)
+        if factor is None:
+            a = sp.csr_matrix((data, indices, indptr), shape=(pixels.size, pixels.size))
+            s = 1.0 / np.sqrt(a.diagonal())
+            a = (sp.diags(s) @ a @ sp.diags(s)).tocsc()
+            # SPD: a symmetric ordering without pivoting
+            factor = (spla.splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                options={"SymmetricMode": True}), s)
+        lu, s = factor
+        x.ravel()[pixels] = s * lu.solve(s * rhs)
+        return factor
 
     def _precondition(self, r: np.ndarray, z: np.ndarray) -> None:
         """z ~ A^-1 r: one cycle in the cycle's precision (r and z are float64)."""
