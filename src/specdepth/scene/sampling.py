@@ -1,0 +1,318 @@
+"""Scene sampling: (seed, index, settings) -> a plain JSON-ready scene description.
+
+Every random choice of sample ``index`` draws from ``numpy.random.default_rng([seed, index])``,
+so a description depends only on (seed, index, settings): workers can render any subset in any
+order. The format is documented in :mod:`specdepth.scene.description`. Bump
+:data:`GENERATOR_VERSION` whenever the same inputs would give a different description.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from specdepth.errors import InputError
+from specdepth.scene import catalog
+from specdepth.scene.catalog import Choice, Float
+from specdepth.scene.description import FORMAT, validate_description
+from specdepth.scene.presets import fov_deg
+from specdepth.scene.settings import SamplingSettings
+
+GENERATOR_VERSION = "specdepth.scene.sampling/1"
+TABLE_TOP_Z = 0.0
+_DIGITS = 6  # micrometres / 1e-6: compact JSON, far below any render's precision
+
+# Object finishes and their odds (ranges in sample_object_material). "mirror" objects are what
+# breaks the depth camera (low roughness, high metallic); "rough" ones are its easy case.
+_FINISHES = {
+    "mirror": 0.2,
+    "glossy": 0.25,
+    "rough": 0.3,
+    "any": 0.25,
+}
+
+
+def _check_ids(seed: int, index: int) -> None:
+    for name, v in (("seed", seed), ("index", index)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InputError(f"{name} must be a non-negative integer, got {v!r}")
+
+
+def _u(rng: np.random.Generator, lo_hi) -> float:
+    lo, hi = (lo_hi.lo, lo_hi.hi) if isinstance(lo_hi, Float) else lo_hi
+    return float(rng.uniform(lo, hi))
+
+
+def _pick(rng: np.random.Generator, options, weights=None):
+    options = list(options)
+    if weights is not None:
+        p = np.asarray(weights, dtype=float)
+        return options[int(rng.choice(len(options), p=p / p.sum()))]
+    return options[int(rng.integers(len(options)))]
+
+
+def _srgb_color(rng: np.random.Generator, lo: float = 0.0, hi: float = 1.0) -> list[float]:
+    """A colour uniform in sRGB (perceptually even), returned as linear RGB (Blender's space)."""
+    c = rng.uniform(lo, hi, 3)
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return [float(x) for x in lin]
+
+
+def _tint(rng: np.random.Generator) -> list[float]:
+    """A light colour near white (warm to cool), linear RGB, max channel 1."""
+    warm = float(rng.uniform(-1.0, 1.0))  # -1 cool, +1 warm
+    c = np.array([1.0, 1.0 - 0.08 * abs(warm), 1.0]) - 0.25 * np.array([max(-warm, 0), 0, max(warm, 0)])
+    return [float(x) for x in c / c.max()]
+
+
+def _random_quaternion(rng: np.random.Generator) -> list[float]:
+    """Uniform random rotation as a unit quaternion (w, x, y, z), Blender's order."""
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return [float(x) for x in (q if q[0] >= 0 else -q)]
+
+
+def _yaw_quaternion(yaw_rad: float) -> list[float]:
+    return [math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)]
+
+
+def _sample_params(rng: np.random.Generator, specs: dict) -> dict:
+    out = {}
+    for name, spec in specs.items():
+        if name in catalog.COLOR_PARAMS:
+            out[name] = _srgb_color(rng)
+        elif isinstance(spec, Choice):
+            out[name] = _pick(rng, spec.options)
+        else:
+            out[name] = _u(rng, spec)
+    return out
+
+
+def sample_texture(rng: np.random.Generator, settings: SamplingSettings, scale: tuple[float, float]) -> dict:
+    """A texture dict: ``kind``, ``scale`` (repetitions per metre), ``params`` (see catalog)."""
+    kinds = catalog.TEXTURE_KINDS
+    kind = _pick(rng, kinds, [catalog.TEXTURE_WEIGHTS[k] for k in kinds])
+    tex = {"kind": kind, "scale": _u(rng, scale)}
+    if kind == "image":
+        if settings.texture_files:
+            tex["params"] = {"source": "file", "image": _pick(rng, settings.texture_files)}
+        else:
+            tex["params"] = {"source": "skimage", "image": _pick(rng, catalog.skimage_textures_in(settings.split))}
+    else:
+        tex["params"] = _sample_params(rng, catalog.PROCEDURAL[kind])
+    return tex
+
+
+def sample_object_material(rng: np.random.Generator, settings: SamplingSettings) -> dict:
+    """Principled BSDF values for one tabletop object, from one of the finishes above."""
+    finish = _pick(rng, _FINISHES, list(_FINISHES.values()))
+    if finish == "mirror":
+        metallic, roughness = _u(rng, (0.85, 1.0)), _u(rng, (0.0, 0.08))
+    elif finish == "glossy":
+        metallic = 0.0 if rng.random() < 0.6 else _u(rng, (0.5, 1.0))
+        roughness = _u(rng, (0.05, 0.35))
+    elif finish == "rough":
+        metallic = 0.0 if rng.random() < 0.7 else _u(rng, (0.0, 1.0))
+        roughness = _u(rng, (0.6, 1.0))
+    else:
+        metallic, roughness = _u(rng, (0.0, 1.0)), _u(rng, (0.0, 1.0))
+    texture = sample_texture(rng, settings, (catalog.TEXTURE_SCALE.lo, catalog.TEXTURE_SCALE.hi))
+    base = _srgb_color(rng, 0.8, 1.0) if texture["kind"] == "image" else _srgb_color(rng)
+    return {"finish": finish, "base_color": base, "metallic": metallic, "roughness": roughness, "texture": texture}
+
+
+def sample_table(rng: np.random.Generator, settings: SamplingSettings) -> dict:
+    """A square-ish textured plane, top at z = 0, mostly matte dielectric (as real tables)."""
+    texture = sample_texture(rng, settings, (0.5, 8.0))
+    glossy = rng.random() < 0.15
+    material = {
+        "finish": "glossy" if glossy else "rough",
+        "base_color": _srgb_color(rng, 0.8, 1.0) if texture["kind"] == "image" else _srgb_color(rng),
+        "metallic": 0.0,
+        "roughness": _u(rng, (0.05, 0.3) if glossy else (0.35, 1.0)),
+        "texture": texture,
+    }
+    sx, sy = _u(rng, settings.table_size_m), _u(rng, settings.table_size_m)
+    return {"size_m": [sx, sy], "z": TABLE_TOP_Z, "rotation_deg": _u(rng, (0.0, 360.0)), "material": material}
+
+
+def sample_environment(rng: np.random.Generator, settings: SamplingSettings) -> dict:
+    """World lighting: ``kind``, ``rotation_deg`` (world background about z), ``strength``
+    (background multiplier) and kind-specific ``params``. Light positions in params are final
+    world positions (metres), already rotated."""
+    if settings.hdri_files and rng.random() < settings.hdri_probability:
+        kind = "hdri"
+    else:
+        kind = _pick(rng, ("sky", "studio", "emitters"))
+    rotation = _u(rng, (0.0, 360.0))
+    if kind == "hdri":
+        return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.5, 1.5)),
+                "params": {"path": _pick(rng, settings.hdri_files)}}
+    if kind == "sky":
+        return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.1, 0.6)),
+                "params": {name: _u(rng, spec) for name, spec in catalog.SKY_PARAMS.items()}}
+    lights = []
+    n = int(rng.integers(2, 5)) if kind == "studio" else int(rng.integers(1, 6))
+    for i in range(n):
+        # Spread around the table (studio: evenly, with jitter) above and beyond the objects.
+        spread = 2 * math.pi * i / n + _u(rng, (-0.4, 0.4)) if kind == "studio" else _u(rng, (0, 2 * math.pi))
+        az = math.radians(rotation) + spread
+        radius, height = _u(rng, (1.2, 2.5)), _u(rng, (0.6, 2.0))
+        light = {"position": [radius * math.cos(az), radius * math.sin(az), TABLE_TOP_Z + height],
+                 "size_m": _u(rng, (0.2, 1.0)), "color": _tint(rng)}
+        if kind == "studio":  # area lights aimed at the table centre
+            light |= {"type": "area", "look_at": [0.0, 0.0, TABLE_TOP_Z], "power_w": _u(rng, (30.0, 300.0))}
+        else:  # emissive objects (visible in reflections, not point-like)
+            light |= {"type": _pick(rng, ("sphere", "plane")), "emission_strength": _u(rng, (2.0, 20.0))}
+        lights.append(light)
+    return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.0, 0.3)),
+            "params": {"background_color": _srgb_color(rng, 0.2, 0.9), "lights": lights}}
+
+
+def sample_shape(rng: np.random.Generator, settings: SamplingSettings) -> dict:
+    """Shape kind of the settings' split, its ``dimensions`` (metres, largest = sampled size)
+    and kind-specific ``shape_params``."""
+    kind = catalog.SHAPES[_pick(rng, catalog.shapes_in(settings.split))]
+    stretch = rng.uniform(1 - kind.stretch, 1 + kind.stretch, 3)
+    dims = np.asarray(kind.base_dims, dtype=float) * stretch
+    dims *= _u(rng, settings.object_size_m) / dims.max()
+    return {"shape": kind.name, "dimensions": [float(x) for x in dims],
+            "shape_params": {name: _u(rng, spec) for name, spec in kind.params.items()}}
+
+
+def _camera(settings: SamplingSettings, position, look_at) -> dict:
+    return {"preset": settings.preset_name(), "intrinsics": settings.intrinsics().to_dict(),
+            "position": [float(x) for x in position], "look_at": [float(x) for x in look_at],
+            "up": [0.0, 0.0, 1.0]}
+
+
+def _render(settings: SamplingSettings) -> dict:
+    return {"engine": "CYCLES", "samples": settings.render_samples, "denoise": settings.denoise,
+            "importance_map_resolution": 256,  # DESIGN: "Automatic" cost 2.3 s per render
+            "passes": ["color", "normal", "depth", "object_index"]}
+
+
+def _header(seed: int, index: int, mode: str, settings: SamplingSettings) -> dict:
+    return {"format": FORMAT, "generator_version": GENERATOR_VERSION, "seed": int(seed),
+            "index": int(index), "mode": mode, "settings": settings.to_dict()}
+
+
+def _rounded(x):
+    if isinstance(x, float):
+        return round(x, _DIGITS) + 0.0  # + 0.0 turns -0.0 into 0.0
+    if isinstance(x, dict):
+        return {k: _rounded(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_rounded(v) for v in x]
+    return x
+
+
+def _finish(d: dict) -> dict:
+    d = _rounded(d)
+    validate_description(d)  # the sampler never writes what the validator rejects
+    return d
+
+
+def _orbit(rng, target, distance, settings) -> np.ndarray:
+    az = _u(rng, (0.0, 2 * math.pi))
+    el = math.radians(_u(rng, settings.camera_elevation_deg))
+    return np.asarray(target) + distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def sample_tabletop(seed: int, index: int, settings: SamplingSettings = SamplingSettings()) -> dict:
+    """A table with 1..N objects dropped onto it (Blender's physics settles them), thesis III.2.
+
+    Placement guarantees: every object's centre, both at its drop pose and at its estimated rest
+    pose (same x, y; centre at half its height above the table), is within
+    ``object_distance_m`` of the camera shrunk by half the object's largest extent, and the
+    drop disc lies well inside the camera's view.
+    """
+    _check_ids(seed, index)
+    rng = np.random.default_rng([int(seed), int(index)])
+    lo, hi = settings.object_distance_m
+    half_fov = math.radians(min(fov_deg(settings.intrinsics()))) / 2
+    table = sample_table(rng, settings)
+    environment = sample_environment(rng, settings)
+    n = int(rng.integers(settings.min_objects, settings.max_objects + 1))
+    objects = [sample_shape(rng, settings) | {"material": sample_object_material(rng, settings)} for _ in range(n)]
+    for attempt in range(1000):
+        distance = _u(rng, (lo + 0.1, hi - 0.15))
+        # Drop disc: small enough to stay in view, objects may roll a little beyond it.
+        spawn_r = min(0.15, 0.5 * distance * math.tan(half_fov))
+        placed = []  # (x, y, z, bounding radius)
+        for obj in objects:
+            r = 0.5 * float(np.linalg.norm(obj["dimensions"]))
+            for _ in range(30):  # keep bounding spheres apart in x, y when possible
+                rho, phi = spawn_r * math.sqrt(rng.random()), _u(rng, (0.0, 2 * math.pi))
+                x, y = rho * math.cos(phi), rho * math.sin(phi)
+                if all(math.hypot(x - px, y - py) > r + pr for px, py, _, pr in placed):
+                    z = TABLE_TOP_Z + r + _u(rng, settings.drop_gap_m)
+                    break
+            else:  # crowded: drop it above everything placed so far
+                z = max(pz + pr for _, _, pz, pr in placed) + r + 0.01
+            placed.append((x, y, z, r))
+        target = np.array([0.0, 0.0, TABLE_TOP_Z + 0.03]) + rng.uniform(-0.02, 0.02, 3) * [1, 1, 0]
+        cam = _orbit(rng, target, distance, settings)
+        if all(
+            lo + max(o["dimensions"]) / 2 <= float(np.linalg.norm(cam - p)) <= hi - max(o["dimensions"]) / 2
+            for o, (x, y, z, _) in zip(objects, placed)
+            for p in (np.array([x, y, z]), np.array([x, y, TABLE_TOP_Z + o["dimensions"][2] / 2]))
+        ):
+            break
+    else:  # pragma: no cover - the ranges are validated, so this needs absurd settings
+        raise InputError(f"could not place the camera within object_distance_m {settings.object_distance_m}")
+    for i, (obj, (x, y, z, _)) in enumerate(zip(objects, placed)):
+        obj |= {"pass_index": i + 1, "position": [x, y, z],
+                "rotation_quat_wxyz": _random_quaternion(rng), "dynamic": True}
+    physics = {"settle_frames": settings.settle_frames, "fps": 24, "friction": 0.6,
+               # damping so objects come to rest within settle_frames (DESIGN: they still rolled)
+               "linear_damping": 0.2, "angular_damping": 0.5}
+    return _finish(_header(seed, index, "tabletop", settings) | {
+        "camera": _camera(settings, cam, target), "table": table, "environment": environment,
+        "objects": objects, "lights": [], "physics": physics, "render": _render(settings)})
+
+
+def sample_material_scene(seed: int, index: int, settings: SamplingSettings = SamplingSettings()) -> dict:
+    """One object at rest on a textured plane under a random environment (thesis IV.2): random
+    linear-RGB base colour, metallic (0 when ``settings.material_metallic`` is False) and
+    roughness, plain texture; camera aimed at the object; optionally a point light near the
+    camera (the thesis's second experiment, so specular highlights are visible)."""
+    _check_ids(seed, index)
+    rng = np.random.default_rng([int(seed), int(index)])
+    lo, hi = settings.object_distance_m
+    half_fov = math.radians(min(fov_deg(settings.intrinsics()))) / 2
+    table = sample_table(rng, settings)
+    environment = sample_environment(rng, settings)
+    obj = sample_shape(rng, settings)
+    size = max(obj["dimensions"])
+    obj["material"] = {
+        "finish": "any",
+        "base_color": [float(c) for c in rng.uniform(0.0, 1.0, 3)],  # the network's RGB target
+        "metallic": _u(rng, (0.0, 1.0)) if settings.material_metallic else 0.0,
+        "roughness": _u(rng, (0.0, 1.0)),
+        "texture": {"kind": "plain", "scale": 1.0, "params": {}},
+    }
+    centre = [0.0, 0.0, TABLE_TOP_Z + obj["dimensions"][2] / 2]
+    obj |= {"pass_index": 1, "position": centre,
+            "rotation_quat_wxyz": _yaw_quaternion(_u(rng, (0.0, 2 * math.pi))), "dynamic": False}
+    # Distance so the object fills a good part of the view, clamped to the distance range.
+    fit = 0.5 * size / math.tan(half_fov)
+    near, far = lo + size / 2, hi - size / 2
+    d_lo = min(max(near, 1.3 * fit), far)
+    distance = _u(rng, (d_lo, min(max(d_lo, 3.0 * fit), far)))
+    cam = _orbit(rng, centre, distance, settings)
+    lights = []
+    if rng.random() < settings.point_light_probability:
+        offset = rng.normal(size=3)
+        offset *= _u(rng, (0.05, 0.3)) / np.linalg.norm(offset)
+        pos = cam + offset
+        pos[2] = max(pos[2], TABLE_TOP_Z + 0.05)  # never under the table
+        lights.append({"type": "point", "position": [float(x) for x in pos],
+                       "power_w": _u(rng, (2.0, 30.0)), "radius_m": _u(rng, (0.005, 0.05)), "color": _tint(rng)})
+    return _finish(_header(seed, index, "material", settings) | {
+        "camera": _camera(settings, cam, centre), "table": table, "environment": environment,
+        "objects": [obj], "lights": lights, "physics": None, "render": _render(settings)})
+
+
+SAMPLERS = {"tabletop": sample_tabletop, "material": sample_material_scene}
