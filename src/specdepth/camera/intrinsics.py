@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from specdepth.errors import InputError
+from specdepth.jsonfile import read_json
 
 
 @dataclass(frozen=True)
@@ -106,13 +107,7 @@ def intrinsics_from_dict(data: dict, source: str = "intrinsics") -> Intrinsics:
 
 def load_intrinsics(path: str | Path) -> Intrinsics:
     """Read intrinsics from a JSON file in any supported layout."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found; pass a JSON with width, height, fx, fy, cx, cy") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(f"{path}: not a readable JSON file ({err})") from None
+    data = read_json(path, "a JSON file with width, height, fx, fy, cx, cy")
     return intrinsics_from_dict(data, source=str(path))
 
 

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from specdepth.errors import InputError
+from specdepth.jsonfile import read_json
 from specdepth.io.atomic import atomic_write
 from specdepth.scene import catalog
 from specdepth.scene.catalog import Choice, Float
@@ -238,13 +239,7 @@ def save_description(path: str | Path, d: dict) -> None:
 def load_description(path: str | Path) -> dict:
     """Read and validate a description; unreadable files raise InputError, invalid ones
     InputError naming the file and the key."""
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: scene description not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(f"{path}: not a readable JSON scene description ({err})") from None
+    d = read_json(path, "a JSON scene description")
     try:
         validate_description(d)
     except ValueError as err:

@@ -39,6 +39,17 @@ def _check_ids(seed: int, index: int) -> None:
             raise InputError(f"{name} must be a non-negative integer, got {v!r}")
 
 
+def _begin(seed: int, index: int, settings: SamplingSettings):
+    """What every sample draws first, in this order (the order is part of the format):
+    (rng, object distance range m, half the narrower FOV in radians, table, environment)."""
+    _check_ids(seed, index)
+    rng = np.random.default_rng([int(seed), int(index)])
+    half_fov = math.radians(min(fov_deg(settings.intrinsics()))) / 2
+    table = sample_table(rng, settings)
+    environment = sample_environment(rng, settings)
+    return rng, settings.object_distance_m, half_fov, table, environment
+
+
 def _u(rng: np.random.Generator, lo_hi) -> float:
     lo, hi = (lo_hi.lo, lo_hi.hi) if isinstance(lo_hi, Float) else lo_hi
     return float(rng.uniform(lo, hi))
@@ -228,12 +239,7 @@ def sample_tabletop(seed: int, index: int, settings: SamplingSettings = Sampling
     ``object_distance_m`` of the camera shrunk by half the object's largest extent, and the
     drop disc lies well inside the camera's view.
     """
-    _check_ids(seed, index)
-    rng = np.random.default_rng([int(seed), int(index)])
-    lo, hi = settings.object_distance_m
-    half_fov = math.radians(min(fov_deg(settings.intrinsics()))) / 2
-    table = sample_table(rng, settings)
-    environment = sample_environment(rng, settings)
+    rng, (lo, hi), half_fov, table, environment = _begin(seed, index, settings)
     n = int(rng.integers(settings.min_objects, settings.max_objects + 1))
     objects = [sample_shape(rng, settings) | {"material": sample_object_material(rng, settings)} for _ in range(n)]
     for attempt in range(1000):
@@ -278,12 +284,7 @@ def sample_material_scene(seed: int, index: int, settings: SamplingSettings = Sa
     linear-RGB base colour, metallic (0 when ``settings.material_metallic`` is False) and
     roughness, plain texture; camera aimed at the object; optionally a point light near the
     camera (the thesis's second experiment, so specular highlights are visible)."""
-    _check_ids(seed, index)
-    rng = np.random.default_rng([int(seed), int(index)])
-    lo, hi = settings.object_distance_m
-    half_fov = math.radians(min(fov_deg(settings.intrinsics()))) / 2
-    table = sample_table(rng, settings)
-    environment = sample_environment(rng, settings)
+    rng, (lo, hi), half_fov, table, environment = _begin(seed, index, settings)
     obj = sample_shape(rng, settings)
     size = max(obj["dimensions"])
     obj["material"] = {
