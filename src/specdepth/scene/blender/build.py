@@ -1,0 +1,516 @@
+"""Build one scene description (:mod:`specdepth.scene.description`) in a fresh bpy scene.
+
+Only this sub-package imports ``bpy``. :func:`build_scene` empties Blender, makes the table,
+the objects (meshes built with bmesh and scaled so that their bounding box is exactly
+``dimensions`` with its centre at the object origin), the materials, the world, the lights and
+the camera, and -- in tabletop mode -- settles the dynamic objects with rigid-body physics and
+keeps their final poses (:func:`settle`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import bpy  # noqa: I001 - must come first: bmesh and mathutils exist only after bpy is imported
+import bmesh
+import numpy as np
+from mathutils import Matrix, Quaternion, Vector
+
+from specdepth.scene.description import camera_rotation
+
+#: Rigid-body collision margin (metres). Blender's default (0.04) is bigger than the objects.
+COLLISION_MARGIN_M = 0.0005
+#: Frames at the end of the settle whose motion says whether an object is at rest.
+REST_WINDOW_FRAMES = 10
+
+
+@dataclass
+class SceneHandles:
+    """What :func:`build_scene` made: the bpy objects by role, plus the physics report."""
+
+    scene: "bpy.types.Scene"
+    camera: "bpy.types.Object"
+    table: "bpy.types.Object"
+    objects: list = field(default_factory=list)  # in description order
+    #: per object (description order): max displacement (m) of its centre over the last
+    #: REST_WINDOW_FRAMES frames of the settle, 0 for static objects.
+    rest_displacement_m: list = field(default_factory=list)
+    #: per object: max rotation (deg) over the same window.
+    rest_rotation_deg: list = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------------- meshes
+
+
+def _bm_torus(bm, major: float, minor: float, n_major: int = 48, n_minor: int = 16) -> None:
+    verts = []
+    for i in range(n_major):
+        a = 2 * math.pi * i / n_major
+        ring = []
+        for j in range(n_minor):
+            b = 2 * math.pi * j / n_minor
+            r = major + minor * math.cos(b)
+            ring.append(bm.verts.new((r * math.cos(a), r * math.sin(a), minor * math.sin(b))))
+        verts.append(ring)
+    for i in range(n_major):
+        for j in range(n_minor):
+            a, b = verts[i], verts[(i + 1) % n_major]
+            bm.faces.new((a[j], b[j], b[(j + 1) % n_minor], a[(j + 1) % n_minor]))
+
+
+def _bm_tube(bm, outer: float, inner: float, height: float, n: int = 48) -> None:
+    """A cylinder of radius ``outer`` with a coaxial through-hole of radius ``inner``."""
+    rings = []
+    for r, z in ((outer, -height / 2), (outer, height / 2), (inner, height / 2), (inner, -height / 2)):
+        rings.append([bm.verts.new((r * math.cos(2 * math.pi * i / n), r * math.sin(2 * math.pi * i / n), z))
+                      for i in range(n)])
+    for k in range(4):  # outer wall, top annulus, inner wall, bottom annulus
+        a, b = rings[k], rings[(k + 1) % 4]
+        for i in range(n):
+            bm.faces.new((a[i], a[(i + 1) % n], b[(i + 1) % n], b[i]))
+
+
+def _shape_bmesh(shape: str, dims, params: dict):
+    """(bmesh, smooth) for a catalogue shape, in canonical proportions (fitted later)."""
+    bm = bmesh.new()
+    smooth = "none"
+    if shape in ("cube", "rounded_box"):
+        bmesh.ops.create_cube(bm, size=1.0)
+        if shape == "rounded_box":
+            # Bevel after the stretch would be anisotropic: bevel a box already of the
+            # object's proportions (width = bevel_ratio x the smallest side).
+            bmesh.ops.scale(bm, vec=Vector(dims), verts=bm.verts)
+            width = params.get("bevel_ratio", 0.1) * min(dims)
+            bmesh.ops.bevel(bm, geom=list(bm.edges) + list(bm.verts), offset=width, segments=4,
+                            profile=0.5, affect="EDGES", clamp_overlap=True)
+            smooth = "all"
+    elif shape == "uv_sphere":
+        bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=0.5)
+        smooth = "all"
+    elif shape == "ico_sphere":
+        bmesh.ops.create_icosphere(bm, subdivisions=1, radius=0.5)
+    elif shape == "cylinder":
+        bmesh.ops.create_cone(bm, cap_ends=True, cap_tris=False, segments=48, radius1=0.5, radius2=0.5, depth=1.0)
+        smooth = "sides"
+    elif shape == "cone":
+        bmesh.ops.create_cone(bm, cap_ends=True, cap_tris=False, segments=48, radius1=0.5, radius2=0.0, depth=1.0)
+        smooth = "sides"
+    elif shape == "torus":
+        minor = params.get("minor_ratio", 0.25) * 0.5
+        _bm_torus(bm, 0.5 - minor, minor)
+        smooth = "all"
+    elif shape == "tube":
+        _bm_tube(bm, 0.5, 0.5 * params.get("inner_ratio", 0.6), 1.0)
+        smooth = "sides"
+    elif shape == "monkey":
+        bmesh.ops.create_monkey(bm)
+        # Catmull-Clark-like refinement: subdivide with smoothing once.
+        bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=1, use_grid_fill=True, smooth=1.0)
+        smooth = "all"
+    else:
+        bm.free()
+        raise NotImplementedError(f"shape {shape!r} is not built by the Blender layer yet")
+    return bm, smooth
+
+
+def _fit_bmesh(bm, dims) -> None:
+    """Move and scale so the bounding box is centred on the origin with size ``dims``."""
+    co = np.array([v.co[:] for v in bm.verts])
+    lo, hi = co.min(0), co.max(0)
+    scale = np.asarray(dims, dtype=float) / np.maximum(hi - lo, 1e-12)
+    centre = (lo + hi) / 2
+    for v in bm.verts:
+        v.co = Vector((np.asarray(v.co[:]) - centre) * scale)
+
+
+def make_shape_object(name: str, shape: str, dims, params: dict) -> "bpy.types.Object":
+    bm, smooth = _shape_bmesh(shape, dims, params)
+    _fit_bmesh(bm, dims)
+    bm.normal_update()
+    mesh = bpy.data.meshes.new(name)
+    bm.to_mesh(mesh)
+    bm.free()
+    if smooth != "none":
+        flags = [True] * len(mesh.polygons)
+        if smooth == "sides":  # flat caps (faces whose normal is +-z), smooth walls
+            flags = [abs(p.normal.z) < 0.999 for p in mesh.polygons]
+        mesh.polygons.foreach_set("use_smooth", flags)
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+# -------------------------------------------------------------------------------- materials
+
+
+def _skimage_rgb(name: str) -> np.ndarray:
+    import skimage.data
+
+    img = np.asarray(getattr(skimage.data, name)())
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    img = img[..., :3]
+    if img.dtype != np.uint8:
+        img = (255 * (img.astype(float) - img.min()) / max(float(np.ptp(img)), 1e-12)).astype(np.uint8)
+    return img
+
+
+def _image_texture(params: dict) -> "bpy.types.Image":
+    if params["source"] == "file":
+        return bpy.data.images.load(params["image"], check_existing=True)
+    rgb = _skimage_rgb(params["image"])
+    h, w = rgb.shape[:2]
+    image = bpy.data.images.new(params["image"], w, h, alpha=False)
+    rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0, np.ones((h, w, 1), np.float32)], axis=2)
+    image.pixels.foreach_set(rgba.ravel())
+    image.pack()
+    return image
+
+
+def make_material(name: str, m: dict) -> "bpy.types.Material":
+    """Principled BSDF from a description material (texture colour rule: see catalog)."""
+    mat = bpy.data.materials.new(name)
+    nt = mat.node_tree
+    bsdf = nt.nodes["Principled BSDF"]
+    bsdf.inputs["Metallic"].default_value = m["metallic"]
+    bsdf.inputs["Roughness"].default_value = m["roughness"]
+    base = (*m["base_color"], 1.0)
+    bsdf.inputs["Base Color"].default_value = base
+    tex = m["texture"]
+    kind, p = tex["kind"], tex["params"]
+    if kind == "plain":
+        return mat
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    scaled = nt.nodes.new("ShaderNodeVectorMath")
+    scaled.operation = "SCALE"
+    scaled.inputs["Scale"].default_value = tex["scale"]
+    nt.links.new(coords.outputs["Object"], scaled.inputs[0])
+    vec = scaled.outputs["Vector"]
+
+    def mix(fac_socket):
+        mixer = nt.nodes.new("ShaderNodeMix")
+        mixer.data_type = "RGBA"
+        nt.links.new(fac_socket, mixer.inputs["Factor"])
+        mixer.inputs["A"].default_value = base
+        mixer.inputs["B"].default_value = (*p["color2"], 1.0)
+        nt.links.new(mixer.outputs["Result"], bsdf.inputs["Base Color"])
+
+    if kind == "checker":
+        n = nt.nodes.new("ShaderNodeTexChecker")
+        n.inputs["Scale"].default_value = 1.0
+        n.inputs["Color1"].default_value = (0, 0, 0, 1)
+        n.inputs["Color2"].default_value = (1, 1, 1, 1)
+        nt.links.new(vec, n.inputs["Vector"])
+        mix(n.outputs["Fac"])
+    elif kind == "noise":
+        n = nt.nodes.new("ShaderNodeTexNoise")
+        nt.links.new(vec, n.inputs["Vector"])
+        n.inputs["Scale"].default_value = 1.0
+        n.inputs["Detail"].default_value = p["detail"]
+        n.inputs["Roughness"].default_value = p["roughness"]
+        n.inputs["Distortion"].default_value = p["distortion"]
+        mix(n.outputs["Fac"])
+    elif kind == "voronoi":
+        n = nt.nodes.new("ShaderNodeTexVoronoi")
+        n.feature, n.distance = p["feature"], p["distance"]
+        nt.links.new(vec, n.inputs["Vector"])
+        n.inputs["Scale"].default_value = 1.0
+        n.inputs["Randomness"].default_value = p["randomness"]
+        clamp = nt.nodes.new("ShaderNodeClamp")
+        nt.links.new(n.outputs["Distance"], clamp.inputs["Value"])
+        mix(clamp.outputs["Result"])
+    elif kind in ("wave", "wood", "marble"):
+        n = nt.nodes.new("ShaderNodeTexWave")
+        nt.links.new(vec, n.inputs["Vector"])
+        n.inputs["Scale"].default_value = 1.0
+        if kind == "wave":
+            n.wave_type, n.wave_profile = p["wave_type"], p["profile"]
+            n.inputs["Distortion"].default_value = p["distortion"]
+        else:  # wood: noisy rings; marble: strongly distorted bands
+            n.wave_type = "RINGS" if kind == "wood" else "BANDS"
+            n.wave_profile = "SAW" if kind == "wood" else "SIN"
+            n.inputs["Distortion"].default_value = p["distortion"]
+            n.inputs["Detail"].default_value = p["detail"]
+        mix(n.outputs["Fac"])
+    elif kind == "brick":
+        n = nt.nodes.new("ShaderNodeTexBrick")
+        nt.links.new(vec, n.inputs["Vector"])
+        n.inputs["Scale"].default_value = 1.0
+        n.inputs["Color1"].default_value = base
+        n.inputs["Color2"].default_value = (*p["color2"], 1.0)
+        n.inputs["Mortar"].default_value = (*p["mortar_color"], 1.0)
+        n.inputs["Mortar Size"].default_value = p["mortar_size"]
+        n.inputs["Brick Width"].default_value = p["brick_width"]
+        n.inputs["Row Height"].default_value = p["row_height"]
+        nt.links.new(n.outputs["Color"], bsdf.inputs["Base Color"])
+    elif kind == "image":
+        n = nt.nodes.new("ShaderNodeTexImage")
+        n.image = _image_texture(p)
+        n.projection = "BOX"
+        n.projection_blend = 0.2
+        nt.links.new(vec, n.inputs["Vector"])
+        tint = nt.nodes.new("ShaderNodeMix")
+        tint.data_type = "RGBA"
+        tint.blend_type = "MULTIPLY"
+        tint.inputs["Factor"].default_value = 1.0
+        nt.links.new(n.outputs["Color"], tint.inputs["A"])
+        tint.inputs["B"].default_value = base
+        nt.links.new(tint.outputs["Result"], bsdf.inputs["Base Color"])
+    else:  # pragma: no cover - the validator knows every kind
+        raise NotImplementedError(f"texture kind {kind!r}")
+    return mat
+
+
+# ------------------------------------------------------------------------ world and lights
+
+
+def make_world(env: dict, render: dict) -> None:
+    world = bpy.data.worlds.new("World")
+    bpy.context.scene.world = world
+    nt = world.node_tree
+    bg = nt.nodes["Background"]
+    bg.inputs["Strength"].default_value = env["strength"]
+    p = env["params"]
+    rot = math.radians(env["rotation_deg"])
+    if env["kind"] == "sky":
+        sky = nt.nodes.new("ShaderNodeTexSky")
+        sky.sky_type = "SINGLE_SCATTERING"
+        sky.sun_elevation = math.radians(p["sun_elevation_deg"])
+        sky.sun_rotation = rot
+        sky.air_density = p["air_density"]
+        sky.aerosol_density = p["dust_density"]  # Blender 5.0 renamed dust -> aerosol
+        sky.ozone_density = p["ozone_density"]
+        nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
+    elif env["kind"] == "hdri":
+        coords = nt.nodes.new("ShaderNodeTexCoord")
+        mapping = nt.nodes.new("ShaderNodeMapping")
+        mapping.inputs["Rotation"].default_value = (0.0, 0.0, rot)
+        tex = nt.nodes.new("ShaderNodeTexEnvironment")
+        tex.image = bpy.data.images.load(p["path"], check_existing=True)
+        nt.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+        nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+        nt.links.new(tex.outputs["Color"], bg.inputs["Color"])
+    else:  # studio / emitters: a plain background plus the lights
+        bg.inputs["Color"].default_value = (*p["background_color"], 1.0)
+        for i, light in enumerate(p["lights"]):
+            make_light(f"env_light_{i}", light)
+    world.cycles.sampling_method = "MANUAL"  # DESIGN: Automatic cost 2.3 s a render
+    world.cycles.sample_map_resolution = int(render.get("importance_map_resolution", 256))
+
+
+def _aim(obj, target) -> None:
+    direction = Vector(target) - obj.location
+    obj.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
+
+
+def make_light(name: str, light: dict) -> "bpy.types.Object":
+    kind = light["type"]
+    color = tuple(light["color"])
+    if kind in ("area", "point", "sun", "spot"):
+        data = bpy.data.lights.new(name, kind.upper())
+        data.color = color
+        data.energy = light.get("power_w", 10.0)
+        if kind == "area":
+            data.size = light.get("size_m", 0.5)
+        elif kind == "point":
+            data.shadow_soft_size = light.get("radius_m", 0.01)
+        obj = bpy.data.objects.new(name, data)
+        obj.location = light["position"]
+        if "look_at" in light:
+            _aim(obj, light["look_at"])
+    elif kind in ("sphere", "plane"):  # emissive meshes
+        bm = bmesh.new()
+        size = light.get("size_m", 0.5)
+        if kind == "sphere":
+            bmesh.ops.create_uvsphere(bm, u_segments=16, v_segments=8, radius=size / 2)
+        else:
+            bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=size / 2)
+        mesh = bpy.data.meshes.new(name)
+        bm.to_mesh(mesh)
+        bm.free()
+        mat = bpy.data.materials.new(name)
+        nt = mat.node_tree
+        nt.nodes.remove(nt.nodes["Principled BSDF"])
+        em = nt.nodes.new("ShaderNodeEmission")
+        em.inputs["Color"].default_value = (*color, 1.0)
+        em.inputs["Strength"].default_value = light.get("emission_strength", 5.0)
+        nt.links.new(em.outputs["Emission"], nt.nodes["Material Output"].inputs["Surface"])
+        mesh.materials.append(mat)
+        obj = bpy.data.objects.new(name, mesh)
+        obj.location = light["position"]
+        _aim(obj, light.get("look_at", [0.0, 0.0, 0.0]))
+    else:
+        raise NotImplementedError(f"light type {kind!r}")
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+# ---------------------------------------------------------------------------------- camera
+
+
+def make_camera(cam: dict) -> "bpy.types.Object":
+    """Blender camera whose pinhole matches the description's OpenCV intrinsics exactly.
+
+    Sensor fit HORIZONTAL, 36 mm sensor: lens = fx * 36 / W. Blender's optical centre is the
+    image centre, which in OpenCV pixel coordinates is ((W - 1) / 2, (H - 1) / 2); shifts (in
+    units of the image width) move it to (cx, cy).
+    """
+    k = cam["intrinsics"]
+    w, h, fx, fy = k["width"], k["height"], k["fx"], k["fy"]
+    if abs(fx - fy) > 1e-9 * fx:
+        raise NotImplementedError(f"fx != fy ({fx} vs {fy}): non-square pixels are not supported yet")
+    data = bpy.data.cameras.new("Camera")
+    data.sensor_fit = "HORIZONTAL"
+    data.sensor_width = 36.0
+    data.lens = fx * data.sensor_width / w
+    data.shift_x = ((w - 1) / 2.0 - k["cx"]) / w
+    data.shift_y = (k["cy"] - (h - 1) / 2.0) / w
+    data.clip_start = 0.005
+    data.clip_end = 1000.0
+    obj = bpy.data.objects.new("Camera", data)
+    r_bl = camera_rotation(cam) @ np.diag([1.0, -1.0, -1.0])
+    m = np.eye(4)
+    m[:3, :3] = r_bl
+    m[:3, 3] = cam["position"]
+    obj.matrix_world = Matrix(m.tolist())
+    scene = bpy.context.scene
+    scene.collection.objects.link(obj)
+    scene.camera = obj
+    scene.render.resolution_x, scene.render.resolution_y = w, h
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    return obj
+
+
+# --------------------------------------------------------------------------------- physics
+
+
+def _add_rigid_body(obj, kind: str, shape: str, physics: dict) -> None:
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_objects=[obj]):
+        bpy.ops.rigidbody.object_add(type=kind)
+    rb = obj.rigid_body
+    rb.collision_shape = shape
+    rb.use_margin = True
+    rb.collision_margin = COLLISION_MARGIN_M
+    rb.friction = physics.get("friction", 0.5)
+    rb.restitution = 0.0
+    if kind == "ACTIVE":
+        rb.linear_damping = physics.get("linear_damping", 0.04)
+        rb.angular_damping = physics.get("angular_damping", 0.1)
+        rb.mass = 0.2
+
+
+_COLLISION = {"cube": "BOX", "uv_sphere": "SPHERE"}  # everything else: convex hull
+
+
+def settle(handles: SceneHandles, description: dict) -> None:
+    """Drop the dynamic objects onto the passive table, run ``physics.settle_frames`` frames,
+    keep the final transforms (rigid bodies removed) and record the rest motion."""
+    physics = description["physics"]
+    scene = handles.scene
+    dynamic = [o["dynamic"] for o in description["objects"]]
+    handles.rest_displacement_m = [0.0] * len(dynamic)
+    handles.rest_rotation_deg = [0.0] * len(dynamic)
+    if not physics or not any(dynamic):
+        return
+    frames = int(physics["settle_frames"])
+    with bpy.context.temp_override(scene=scene):
+        bpy.ops.rigidbody.world_add()
+    world = scene.rigidbody_world
+    world.point_cache.frame_start = 1
+    world.point_cache.frame_end = frames + 1
+    world.substeps_per_frame = 10
+    world.solver_iterations = 20
+    scene.frame_start, scene.frame_end = 1, frames + 1
+    scene.render.fps = int(physics.get("fps", 24))
+    _add_rigid_body(handles.table, "PASSIVE", "BOX", physics)
+    for obj, o, dyn in zip(handles.objects, description["objects"], dynamic):
+        _add_rigid_body(obj, "ACTIVE" if dyn else "PASSIVE", _COLLISION.get(o["shape"], "CONVEX_HULL"), physics)
+    window = []
+    for f in range(1, frames + 2):
+        scene.frame_set(f)
+        if f > frames + 1 - (REST_WINDOW_FRAMES + 1):
+            dg = bpy.context.evaluated_depsgraph_get()
+            window.append([np.array(o.evaluated_get(dg).matrix_world) for o in handles.objects])
+    final = window[-1]
+    for i in range(len(handles.objects)):
+        pos = np.array([m[i][:3, 3] for m in window])
+        handles.rest_displacement_m[i] = float(np.linalg.norm(pos - pos[-1], axis=1).max())
+        rots = [Matrix(m[i][:3, :3].tolist()).to_quaternion() for m in window]
+        handles.rest_rotation_deg[i] = float(max(math.degrees(q.rotation_difference(rots[-1]).angle) for q in rots))
+    with bpy.context.temp_override(scene=scene):
+        bpy.ops.rigidbody.world_remove()
+    for obj in [handles.table, *handles.objects]:
+        if obj.rigid_body is not None:
+            with bpy.context.temp_override(object=obj, active_object=obj, selected_objects=[obj]):
+                bpy.ops.rigidbody.object_remove()
+    for obj, m in zip(handles.objects, final):
+        obj.matrix_world = Matrix(m.tolist())
+    scene.frame_set(1)
+    bpy.context.view_layer.update()
+
+
+# ------------------------------------------------------------------------------ the scene
+
+
+def reset_blender() -> "bpy.types.Scene":
+    """Empty Blender's data (a fresh, empty scene), keeping the loaded add-ons."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return bpy.context.scene
+
+
+def build_scene(description: dict, simulate: bool = True) -> SceneHandles:
+    """Build ``description`` in a fresh bpy scene; settle it (tabletop, ``simulate``)."""
+    scene = reset_blender()
+    table_d = description["table"]
+    sx, sy = table_d["size_m"]
+    bm = bmesh.new()
+    bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.5)
+    bmesh.ops.scale(bm, vec=Vector((sx, sy, 1.0)), verts=bm.verts)
+    mesh = bpy.data.meshes.new("table")
+    bm.to_mesh(mesh)
+    bm.free()
+    mesh.materials.append(make_material("table", table_d["material"]))
+    table = bpy.data.objects.new("table", mesh)
+    table.location = (0.0, 0.0, table_d["z"])
+    table.rotation_euler = (0.0, 0.0, math.radians(table_d["rotation_deg"]))
+    table.pass_index = 0
+    scene.collection.objects.link(table)
+
+    objects = []
+    for i, o in enumerate(description["objects"]):
+        obj = make_shape_object(f"object_{o['pass_index']:02d}", o["shape"], o["dimensions"], o["shape_params"])
+        obj.data.materials.append(make_material(obj.name, o["material"]))
+        obj.location = o["position"]
+        obj.rotation_mode = "QUATERNION"
+        obj.rotation_quaternion = Quaternion(o["rotation_quat_wxyz"])
+        obj.pass_index = o["pass_index"]
+        objects.append(obj)
+
+    make_world(description["environment"], description["render"])
+    for i, light in enumerate(description["lights"]):
+        make_light(f"light_{i}", light)
+    camera = make_camera(description["camera"])
+    bpy.context.view_layer.update()
+    handles = SceneHandles(scene=scene, camera=camera, table=table, objects=objects)
+    if simulate and description["mode"] == "tabletop":
+        settle(handles, description)
+    else:
+        handles.rest_displacement_m = [0.0] * len(objects)
+        handles.rest_rotation_deg = [0.0] * len(objects)
+    return handles
+
+
+def object_poses(handles: SceneHandles) -> list[dict]:
+    """Final pose of each object (description order): bounding-box centre and quaternion."""
+    out = []
+    for obj, disp, rot in zip(handles.objects, handles.rest_displacement_m, handles.rest_rotation_deg):
+        m = obj.matrix_world
+        q = m.to_quaternion().normalized()
+        q = q if q.w >= 0 else -q
+        out.append({"pass_index": int(obj.pass_index), "position": [float(x) for x in m.translation],
+                    "rotation_quat_wxyz": [float(x) for x in q],
+                    "rest_displacement_m": disp, "rest_rotation_deg": rot})
+    return out

@@ -1,0 +1,227 @@
+"""Render one scene description into one sample folder (atomically).
+
+Files written (conventions: :mod:`specdepth`):
+- ``color.png``: uint8 sRGB (the linear render through the plain sRGB transfer curve, which is
+  Blender's "Standard" view transform), 3 channels.
+- ``depth.exr``: planar z in metres, float32, channel Z; 0 = background (no surface).
+- ``normals.exr``: OpenCV camera-frame unit normals towards the camera, float32 R, G, B. Surface
+  pixels come from Cycles' normal pass (averaged over the pixel's samples, renormalised);
+  background pixels get the inward normal of a large sphere around the scene, so no pixel is
+  empty.
+- ``mask.png``: uint8 instance ids (the object-index pass = ``pass_index``), 0 = table/background.
+- ``boundary.png``: uint8, 255 on depth boundaries: both pixels of every 4-neighbour pair whose
+  depths differ by more than 2 % of the smaller one (or where one side is background), and of
+  every pair with two different non-zero instance ids.
+- ``camera.json``: intrinsics {width, height, fx, fy, cx, cy} and ``world_to_camera`` (4x4,
+  OpenCV axes).
+- ``scene.json``: the description plus ``settled`` (each object's final pose and rest motion).
+
+Depth and object index in Cycles come from each pixel's first camera sample, which the pixel
+filter jitters (by default up to 1.5 px): they are exact for *a* point in the pixel's footprint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import tempfile
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from specdepth.io.boundaries import write_boundaries_png
+from specdepth.io.color import write_color
+from specdepth.io.depth import write_depth_exr
+from specdepth.io.normals import write_normals_exr
+from specdepth.scene.blender.build import build_scene, object_poses
+from specdepth.scene.description import camera_rotation, description_to_json
+
+BOUNDARY_RELATIVE_JUMP = 0.02
+#: Depth-pass values at or beyond this are background (Cycles writes a huge value there).
+BACKGROUND_DEPTH_M = 1e5
+THREADS = 2
+
+
+def cycles_seed(description: dict) -> int:
+    """Cycles' noise seed from (seed, index), so the same description renders the same."""
+    return int((description["seed"] * 1_000_003 + description["index"] * 7919) % (2**31 - 1))
+
+
+def _configure_render(scene, description: dict, pass_dir: Path) -> None:
+    r = description["render"]
+    if r["engine"] != "CYCLES":
+        raise NotImplementedError(f"render engine {r['engine']!r}: only CYCLES is supported")
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device = "CPU"
+    c.samples = int(r["samples"])
+    c.use_adaptive_sampling = False
+    c.use_denoising = bool(r["denoise"])
+    if r["denoise"]:
+        c.denoiser = "OPENIMAGEDENOISE"
+    c.seed = cycles_seed(description)
+    c.use_animated_seed = False
+    scene.render.threads_mode = "FIXED"
+    scene.render.threads = THREADS
+    scene.render.use_persistent_data = False
+    scene.render.film_transparent = False
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    vl = scene.view_layers[0]
+    vl.use_pass_combined = True
+    vl.use_pass_z = True
+    vl.use_pass_normal = True
+    vl.use_pass_object_index = True
+    # Compositor: the render layer's passes into one float32 multilayer EXR.
+    ng = bpy.data.node_groups.new("specdepth_passes", "CompositorNodeTree")
+    scene.compositing_node_group = ng
+    scene.render.use_compositing = True
+    rl = ng.nodes.new("CompositorNodeRLayers")
+    fo = ng.nodes.new("CompositorNodeOutputFile")
+    fo.format.media_type = "MULTI_LAYER_IMAGE"
+    fo.format.file_format = "OPEN_EXR_MULTILAYER"
+    fo.format.color_depth = "32"
+    fo.format.exr_codec = "ZIP"
+    fo.directory = str(pass_dir)
+    fo.file_name = "passes"
+    for name, socket, kind in (("Image", "Image", "RGBA"), ("Depth", "Depth", "FLOAT"),
+                               ("Normal", "Normal", "VECTOR"), ("IndexOB", "Object Index", "FLOAT")):
+        fo.file_output_items.new(kind, name)
+        ng.links.new(rl.outputs[socket], fo.inputs[name])
+
+
+def read_all_parts(path: Path) -> dict[str, np.ndarray]:
+    """Every channel of every part of an EXR (Blender 5.0 writes one part per pass layer;
+    :func:`specdepth.io.read_exr` reads the first part only)."""
+    import OpenEXR
+
+    out = {}
+    with OpenEXR.File(str(path), separate_channels=True) as exr:
+        for part in exr.parts:
+            for name, ch in part.channels.items():
+                out[name] = np.array(ch.pixels, dtype=np.float32)
+    return out
+
+
+def _pick(channels: dict, layer: str, suffixes) -> list[np.ndarray]:
+    out = []
+    for s in suffixes:
+        hits = [k for k in channels if k.endswith(f"{layer}.{s}") or k == f"{layer}.{s}"]
+        if not hits:
+            raise RuntimeError(f"pass {layer}.{s} missing from the EXR (channels: {sorted(channels)})")
+        out.append(channels[hits[0]])
+    return out
+
+
+def _srgb8(linear: np.ndarray) -> np.ndarray:
+    x = np.clip(linear, 0.0, 1.0)
+    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.round(s * 255.0).astype(np.uint8)
+
+
+def boundaries(depth: np.ndarray, ids: np.ndarray, rel: float = BOUNDARY_RELATIVE_JUMP) -> np.ndarray:
+    """bool (H, W): depth jumps > ``rel`` between 4-neighbours, or two different object ids."""
+    out = np.zeros(depth.shape, dtype=bool)
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        za, zb = depth[tuple(a)], depth[tuple(b)]
+        ia, ib = ids[tuple(a)], ids[tuple(b)]
+        lo = np.minimum(za, zb)
+        jump = ((za > 0) != (zb > 0)) | ((lo > 0) & (np.abs(za - zb) > rel * np.where(lo > 0, lo, 1)))
+        jump |= (ia != ib) & (ia > 0) & (ib > 0)
+        out[tuple(a)] |= jump
+        out[tuple(b)] |= jump
+    return out
+
+
+def _background_normals(camera: dict, shape, scene_radius: float) -> np.ndarray:
+    """Camera-frame normals of the inside of a sphere (centre look_at, radius scene_radius)."""
+    k = camera["intrinsics"]
+    h, w = shape
+    r = camera_rotation(camera)
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    rays = np.stack([(u - k["cx"]) / k["fx"], (v - k["cy"]) / k["fy"], np.ones_like(u)], axis=-1)
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    o = r.T @ (np.asarray(camera["look_at"], float) - np.asarray(camera["position"], float))  # centre, cam frame
+    # |t d - o| = R, t > 0: t = d.o + sqrt((d.o)^2 - |o|^2 + R^2)
+    do = rays @ o
+    t = do + np.sqrt(np.maximum(do * do - o @ o + scene_radius**2, 0.0))
+    p = rays * t[..., None]
+    n = (o - p) / scene_radius
+    return (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def camera_json(camera: dict) -> dict:
+    r = camera_rotation(camera)
+    m = np.eye(4)
+    m[:3, :3] = r.T
+    m[:3, 3] = -r.T @ np.asarray(camera["position"], dtype=float)
+    k = camera["intrinsics"]
+    return {"intrinsics": {key: k[key] for key in ("width", "height", "fx", "fy", "cx", "cy")},
+            "world_to_camera": m.tolist(), "convention": "OpenCV: x right, y down, z forward"}
+
+
+def render_passes(description: dict, work_dir: Path):
+    """Build, settle and render; return (handles, dict of numpy passes)."""
+    handles = build_scene(description)
+    scene = handles.scene
+    pass_dir = work_dir / "passes"
+    pass_dir.mkdir()
+    _configure_render(scene, description, pass_dir)
+    bpy.ops.render.render(write_still=False)
+    files = sorted(pass_dir.glob("*.exr"))
+    if not files:
+        raise RuntimeError(f"Blender wrote no pass EXR into {pass_dir}")
+    ch = read_all_parts(files[0])
+    rgb = np.stack(_pick(ch, "Image", "RGB"), axis=-1)
+    (z,) = _pick(ch, "Depth", ["V"])
+    normal_world = np.stack(_pick(ch, "Normal", "XYZ"), axis=-1)
+    (idx,) = _pick(ch, "IndexOB", ["V"])
+    return handles, {"rgb": rgb, "z": z, "normal_world": normal_world, "index": idx}
+
+
+def render_sample(description: dict, out_dir: str | Path) -> Path:
+    """Render ``description`` into the folder ``out_dir`` (which must not exist yet); the
+    folder appears complete or not at all. Returns the folder."""
+    out_dir = Path(out_dir)
+    if out_dir.exists():
+        raise FileExistsError(f"{out_dir}: already exists")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{secrets.token_hex(4)}")
+    tmp.mkdir()
+    try:
+        with tempfile.TemporaryDirectory(prefix="specdepth-passes-") as work:
+            handles, p = render_passes(description, Path(work))
+        cam = description["camera"]
+        k = cam["intrinsics"]
+        z = p["z"].astype(np.float32)
+        has = np.isfinite(z) & (z > 0) & (z < BACKGROUND_DEPTH_M)
+        depth = np.where(has, z, 0).astype(np.float32)
+        # World normals -> OpenCV camera frame: n_cam = R_cv^T n_world (DESIGN's (n @ R) * [1,-1,-1]).
+        n = p["normal_world"].astype(np.float64) @ camera_rotation(cam)
+        norm = np.linalg.norm(n, axis=-1, keepdims=True)
+        surface = has & (norm[..., 0] > 1e-6)
+        n = np.where(surface[..., None], n / np.maximum(norm, 1e-12), 0.0)
+        distance = float(np.linalg.norm(np.subtract(cam["look_at"], cam["position"])))
+        bg = _background_normals(cam, depth.shape, max(10.0, 4 * distance))
+        normals = np.where(surface[..., None], n, bg).astype(np.float32)
+        ids = np.where(has, np.round(p["index"]), 0).astype(np.uint8)
+        write_color(tmp / "color.png", _srgb8(p["rgb"]))
+        write_depth_exr(tmp / "depth.exr", depth)
+        write_normals_exr(tmp / "normals.exr", normals)
+        write_color(tmp / "mask.png", ids)
+        write_boundaries_png(tmp / "boundary.png", boundaries(depth, ids).astype(np.float32))
+        (tmp / "camera.json").write_text(json.dumps(camera_json(cam), indent=2) + "\n")
+        scene = dict(description) | {"settled": object_poses(handles)}
+        (tmp / "scene.json").write_text(description_to_json(scene))
+        assert depth.shape == (k["height"], k["width"])
+        os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir
