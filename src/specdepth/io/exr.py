@@ -13,10 +13,11 @@ from specdepth.io.atomic import atomic_write
 
 
 def read_exr(path: str | Path) -> dict[str, np.ndarray]:
-    """Read every channel of an EXR file (first part): ``{name: float32 (H, W)}``.
+    """Read every channel of every part of an EXR file: ``{name: float32 (H, W)}``.
 
     Half-float and integer channels are converted to float32. Names are as stored, e.g. ``"Z"``,
-    ``"R"``, or ``"ViewLayer.Depth.Z"`` in a multi-layer file.
+    ``"R"``, or ``"ViewLayer.Depth.Z"`` in a multi-layer file (Blender 5.0 writes one part per
+    pass); a name already taken by an earlier part gets the prefix ``"part<i>."``.
     """
     path = Path(path)
     if not path.is_file():
@@ -24,7 +25,10 @@ def read_exr(path: str | Path) -> dict[str, np.ndarray]:
     try:
         with OpenEXR.File(str(path), separate_channels=True) as exr:
             # Copy inside the block: the pixel buffers belong to the open file.
-            channels = {name: np.array(ch.pixels, dtype=np.float32) for name, ch in exr.channels().items()}
+            channels = {}
+            for i, part in enumerate(exr.parts):
+                for name, ch in part.channels.items():
+                    channels[name if name not in channels else f"part{i}.{name}"] = np.array(ch.pixels, dtype=np.float32)
     except (RuntimeError, ValueError, TypeError) as err:
         message = " ".join(str(err).split())
         raise InputError(f"{path}: not a readable OpenEXR file ({message})") from None

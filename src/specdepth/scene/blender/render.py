@@ -35,6 +35,7 @@ import numpy as np
 from specdepth.io.boundaries import write_boundaries_png
 from specdepth.io.color import write_color
 from specdepth.io.depth import write_depth_exr
+from specdepth.io.exr import read_exr
 from specdepth.io.normals import write_normals_exr
 from specdepth.scene.blender.build import build_scene, object_poses
 from specdepth.scene.description import camera_rotation, description_to_json
@@ -91,19 +92,6 @@ def _configure_render(scene, description: dict, pass_dir: Path) -> None:
                                ("Normal", "Normal", "VECTOR"), ("IndexOB", "Object Index", "FLOAT")):
         fo.file_output_items.new(kind, name)
         ng.links.new(rl.outputs[socket], fo.inputs[name])
-
-
-def read_all_parts(path: Path) -> dict[str, np.ndarray]:
-    """Every channel of every part of an EXR (Blender 5.0 writes one part per pass layer;
-    :func:`specdepth.io.read_exr` reads the first part only)."""
-    import OpenEXR
-
-    out = {}
-    with OpenEXR.File(str(path), separate_channels=True) as exr:
-        for part in exr.parts:
-            for name, ch in part.channels.items():
-                out[name] = np.array(ch.pixels, dtype=np.float32)
-    return out
 
 
 def _pick(channels: dict, layer: str, suffixes) -> list[np.ndarray]:
@@ -177,7 +165,7 @@ def render_passes(description: dict, work_dir: Path):
     files = sorted(pass_dir.glob("*.exr"))
     if not files:
         raise RuntimeError(f"Blender wrote no pass EXR into {pass_dir}")
-    ch = read_all_parts(files[0])
+    ch = read_exr(files[0])
     rgb = np.stack(_pick(ch, "Image", "RGB"), axis=-1)
     (z,) = _pick(ch, "Depth", ["V"])
     normal_world = np.stack(_pick(ch, "Normal", "XYZ"), axis=-1)
