@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from specdepth.colorspace import srgb_to_linear
 from specdepth.errors import InputError
 from specdepth.scene import catalog
 from specdepth.scene.catalog import Choice, Float
@@ -65,9 +66,7 @@ def _pick(rng: np.random.Generator, options, weights=None):
 
 def _srgb_color(rng: np.random.Generator, lo: float = 0.0, hi: float = 1.0) -> list[float]:
     """A colour uniform in sRGB (perceptually even), returned as linear RGB (Blender's space)."""
-    c = rng.uniform(lo, hi, 3)
-    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-    return [float(x) for x in lin]
+    return [float(x) for x in srgb_to_linear(rng.uniform(lo, hi, 3))]
 
 
 def _tint(rng: np.random.Generator) -> list[float]:

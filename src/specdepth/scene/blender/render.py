@@ -32,6 +32,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from specdepth.colorspace import linear_to_srgb
 from specdepth.io.boundaries import write_boundaries_png
 from specdepth.io.color import write_color
 from specdepth.io.depth import write_depth_exr
@@ -105,9 +106,7 @@ def _pick(channels: dict, layer: str, suffixes) -> list[np.ndarray]:
 
 
 def _srgb8(linear: np.ndarray) -> np.ndarray:
-    x = np.clip(linear, 0.0, 1.0)
-    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.round(s * 255.0).astype(np.uint8)
+    return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
 
 
 def boundaries(depth: np.ndarray, ids: np.ndarray, rel: float = BOUNDARY_RELATIVE_JUMP) -> np.ndarray:

@@ -1,0 +1,18 @@
+"""The sRGB transfer function (IEC 61966-2-1), both ways. Linear RGB is Blender's working
+space and what material values are stored in; sRGB is what 8-bit images hold."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in [0, 1] -> linear values in [0, 1] (float64 array)."""
+    c = np.asarray(srgb, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
+    """Linear values -> sRGB-encoded values in [0, 1] (clipped first; float64 array)."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
