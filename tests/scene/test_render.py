@@ -159,3 +159,17 @@ def test_principal_point_shift(tmp_path):
         u, v, _ = project(d["camera"], np.array([d["objects"][0]["position"]]))[0]
         offsets.append((us.mean() - u, vs.mean() - v))
     assert np.allclose(offsets[0], offsets[1], atol=0.3), offsets  # measured: equal to 0.01 px
+
+
+@pytest.mark.parametrize("index", [6, 14])
+def test_rolling_objects_stop_on_the_table(index):
+    """Default-settings scenes where, before braking (build.BRAKE_*), a cylinder lying on its
+    side rolled off the table (and fell 4-9 m) and others still rolled 3-23 mm in the last 10
+    frames. Measured now: max rest motion 0.1 mm (20 default scenes)."""
+    d = sample_tabletop(0, index, SamplingSettings())
+    h = build_scene(d)
+    assert max(h.rest_displacement_m) < 1e-3, h.rest_displacement_m
+    half = np.array(d["table"]["size_m"]) / 2
+    for obj in h.objects:
+        p = np.array(obj.matrix_world.translation)
+        assert p[2] > 0 and np.all(np.abs(p[:2]) < half.min()), (obj.name, p)

@@ -10,10 +10,10 @@ import argparse
 import sys
 
 from specdepth import __version__
-from specdepth.cli import complete, demo
+from specdepth.cli import complete, demo, generate, show
 from specdepth.errors import InputError
 
-COMMANDS = (complete, demo)
+COMMANDS = (complete, demo, generate, show)
 
 
 def build_parser() -> argparse.ArgumentParser:

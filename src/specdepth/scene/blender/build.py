@@ -9,6 +9,7 @@ keeps their final poses (:func:`settle`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -23,6 +24,21 @@ from specdepth.scene.description import camera_rotation
 COLLISION_MARGIN_M = 0.0005
 #: Frames at the end of the settle whose motion says whether an object is at rest.
 REST_WINDOW_FRAMES = 10
+#: The table is a slab this thick (metres) below its top plane.
+TABLE_THICKNESS_M = 0.05
+#: Bullet sub-steps per frame and constraint-solver iterations (cost is roughly linear in both).
+PHYSICS_SUBSTEPS = 10
+PHYSICS_SOLVER_ITERATIONS = 20
+#: Braking: Bullet has no rolling resistance, so with the description's damping, cylinders on
+#: their side and spheres rolled on (one off the table) and convex hulls rocked, at frame 150
+#: (9 of 20 default scenes moved >= 1 mm in the last 10 frames). From BRAKE_AFTER_S seconds
+#: (simulated) into the settle -- once the drops have landed (a 1 m drop takes 0.45 s) and
+#: before a roll gets far -- the dynamic bodies' damping is raised to these (fractions of
+#: velocity lost per second), which stops the rolling while objects still settle under gravity
+#: (measured: 20 default scenes, 150 frames: max rest motion 0.14 mm, none off the table).
+BRAKE_AFTER_S = 1.0
+BRAKE_LINEAR_DAMPING = 0.8
+BRAKE_ANGULAR_DAMPING = 0.99
 
 
 @dataclass
@@ -71,6 +87,83 @@ def _bm_tube(bm, outer: float, inner: float, height: float, n: int = 48) -> None
             bm.faces.new((a[i], a[(i + 1) % n], b[(i + 1) % n], b[i]))
 
 
+def _bm_lathe(bm, profile, n: int = 48) -> None:
+    """Revolve ``profile`` [(r, z), ...] about the z axis (``n`` segments). Points with r == 0
+    (the ends of a closed profile) become single pole vertices. Walk the profile with the
+    solid on its left (outward normals): from the bottom pole outwards and up, e.g. the outer
+    wall upwards, then the inner wall downwards."""
+    angles = [2 * math.pi * i / n for i in range(n)]
+    rings = []
+    for r, z in profile:
+        if r <= 1e-9:
+            rings.append([bm.verts.new((0.0, 0.0, z))] * n)
+        else:
+            rings.append([bm.verts.new((r * math.cos(a), r * math.sin(a), z)) for a in angles])
+    for a, b in zip(rings[:-1], rings[1:]):
+        for i in range(n):
+            quad = (a[i], a[(i + 1) % n], b[(i + 1) % n], b[i])
+            verts = [v for k, v in enumerate(quad) if v not in quad[:k]]  # poles: triangles
+            if len(verts) >= 3:
+                bm.faces.new(verts)
+
+
+def _arc(cr, cz, rr, rz, t0, t1, k):
+    """k + 1 points (r, z) of the ellipse (cr + rr cos t, cz + rz sin t), t from t0 to t1."""
+    return [(cr + rr * math.cos(t0 + (t1 - t0) * i / k), cz + rz * math.sin(t0 + (t1 - t0) * i / k))
+            for i in range(k + 1)]
+
+
+def _bm_handle(bm, centre, major: float, minor: float, half_angle: float, n_arc: int = 24,
+               n_minor: int = 12) -> None:
+    """A torus segment in the xz plane: spine (centre + major (cos a, 0, sin a)), |a| <=
+    half_angle, tube radius ``minor``; open ends (they sit inside the mug's wall)."""
+    cx, cz = centre
+    rings = []
+    for i in range(n_arc + 1):
+        a = -half_angle + 2 * half_angle * i / n_arc
+        u = (math.cos(a), math.sin(a))
+        sx, sz = cx + major * u[0], cz + major * u[1]
+        rings.append([bm.verts.new((sx + minor * math.cos(b) * u[0], minor * math.sin(b),
+                                    sz + minor * math.cos(b) * u[1]))
+                      for b in (2 * math.pi * j / n_minor for j in range(n_minor))])
+    for a, b in zip(rings[:-1], rings[1:]):
+        for j in range(n_minor):
+            bm.faces.new((a[j], b[j], b[(j + 1) % n_minor], a[(j + 1) % n_minor]))
+
+
+def _heldout_profile(shape: str, params: dict):
+    """Lathe profile (r, z) of a held-out shape in its canonical proportions (catalog
+    base_dims); the mug's body (its handle is added separately)."""
+    if shape == "capsule":  # base (0.5, 0.5, 1): radius 0.25, cylinder 0.5 long
+        r = 0.25
+        return _arc(0, r, r, r, -math.pi / 2, 0, 12) + _arc(0, 1 - r, r, r, 0, math.pi / 2, 12)
+    if shape == "bottle":  # base (0.4, 0.4, 1): body, shoulder, neck, lip
+        r, fillet = 0.2, 0.02
+        rn = params.get("neck_ratio", 0.35) * r
+        lip = min(rn + 0.012, r)
+        prof = [(0.0, 0.0)] + _arc(r - fillet, fillet, fillet, fillet, -math.pi / 2, 0, 4)
+        prof += [(r, 0.58)]
+        prof += [(rn + (r - rn) * (1 + math.cos(math.pi * i / 10)) / 2, 0.58 + 0.22 * i / 10) for i in range(1, 11)]
+        prof += [(rn, 0.93), (lip, 0.93), (lip, 1.0), (0.0, 1.0)]
+        return prof
+    if shape == "bowl":  # base (1, 1, 0.45): elliptic outer and inner walls, flat foot
+        r, h = 0.5, 0.45
+        w = params.get("wall_ratio", 0.05) * 2 * r
+        foot = 0.35 * r
+        t_foot = -math.acos(foot / r)  # outer ellipse crosses r = foot at t_foot
+        z_foot = h + h * math.sin(t_foot)
+        outer = _arc(0, h, r, h, t_foot, 0, 16)
+        inner = _arc(0, h, r - w, h - w, 0, -math.pi / 2, 16)
+        # drop the outer ellipse below the foot so the foot is flat at z = 0
+        return [(0.0, 0.0), (foot, 0.0)] + [(pr, pz - z_foot) for pr, pz in outer[1:]] \
+            + [(r - w, h - z_foot)] + [(pr, pz - z_foot) for pr, pz in inner[1:]]
+    if shape == "mug":  # body: base y 0.78, z 0.95; open cylinder, closed bottom
+        r, h = 0.39, 0.95
+        w = params.get("wall_ratio", 0.08) * 2 * r
+        return [(0.0, 0.0), (r, 0.0), (r, h), (r - w, h), (r - w, 1.5 * w), (0.0, 1.5 * w)]
+    raise NotImplementedError(shape)
+
+
 def _shape_bmesh(shape: str, dims, params: dict):
     """(bmesh, smooth) for a catalogue shape, in canonical proportions (fitted later)."""
     bm = bmesh.new()
@@ -108,6 +201,11 @@ def _shape_bmesh(shape: str, dims, params: dict):
         # Catmull-Clark-like refinement: subdivide with smoothing once.
         bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=1, use_grid_fill=True, smooth=1.0)
         smooth = "all"
+    elif shape in ("capsule", "bottle", "bowl", "mug"):
+        _bm_lathe(bm, _heldout_profile(shape, params))
+        if shape == "mug":  # handle on +x: 0.22 beyond the body, ends buried in the wall
+            _bm_handle(bm, (0.39, 0.95 / 2), 0.16, 0.06, math.radians(95))
+        smooth = "all" if shape == "capsule" else "sides"
     else:
         bm.free()
         raise NotImplementedError(f"shape {shape!r} is not built by the Blender layer yet")
@@ -145,7 +243,9 @@ def make_shape_object(name: str, shape: str, dims, params: dict) -> "bpy.types.O
 # -------------------------------------------------------------------------------- materials
 
 
+@functools.lru_cache(maxsize=None)
 def _skimage_rgb(name: str) -> np.ndarray:
+    """uint8 RGB of a scikit-image sample image (cached: a worker reuses them every scene)."""
     import skimage.data
 
     img = np.asarray(getattr(skimage.data, name)())
@@ -154,6 +254,8 @@ def _skimage_rgb(name: str) -> np.ndarray:
     img = img[..., :3]
     if img.dtype != np.uint8:
         img = (255 * (img.astype(float) - img.min()) / max(float(np.ptp(img)), 1e-12)).astype(np.uint8)
+    img = np.ascontiguousarray(img)
+    img.flags.writeable = False
     return img
 
 
@@ -165,7 +267,8 @@ def _image_texture(params: dict) -> "bpy.types.Image":
     image = bpy.data.images.new(params["image"], w, h, alpha=False)
     rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0, np.ones((h, w, 1), np.float32)], axis=2)
     image.pixels.foreach_set(rgba.ravel())
-    image.pack()
+    # Not packed: the render reads the in-memory pixels (measured: identical colour), and
+    # packing encoded a PNG per texture per scene (~0.1-0.5 CPU-s).
     return image
 
 
@@ -406,8 +509,9 @@ _COLLISION = {"cube": "BOX", "uv_sphere": "SPHERE"}  # everything else: convex h
 
 
 def settle(handles: SceneHandles, description: dict) -> None:
-    """Drop the dynamic objects onto the passive table, run ``physics.settle_frames`` frames,
-    keep the final transforms (rigid bodies removed) and record the rest motion."""
+    """Drop the dynamic objects onto the passive table, run ``physics.settle_frames`` frames
+    (raised damping from BRAKE_AFTER_S on), keep the final transforms (rigid bodies
+    removed) and record the rest motion."""
     physics = description["physics"]
     scene = handles.scene
     dynamic = [o["dynamic"] for o in description["objects"]]
@@ -421,15 +525,21 @@ def settle(handles: SceneHandles, description: dict) -> None:
     world = scene.rigidbody_world
     world.point_cache.frame_start = 1
     world.point_cache.frame_end = frames + 1
-    world.substeps_per_frame = 10
-    world.solver_iterations = 20
+    world.substeps_per_frame = PHYSICS_SUBSTEPS
+    world.solver_iterations = PHYSICS_SOLVER_ITERATIONS
     scene.frame_start, scene.frame_end = 1, frames + 1
     scene.render.fps = int(physics.get("fps", 24))
     _add_rigid_body(handles.table, "PASSIVE", "BOX", physics)
     for obj, o, dyn in zip(handles.objects, description["objects"], dynamic):
         _add_rigid_body(obj, "ACTIVE" if dyn else "PASSIVE", _COLLISION.get(o["shape"], "CONVEX_HULL"), physics)
     window = []
+    brake_at = 1 + max(1, round(BRAKE_AFTER_S * scene.render.fps))
     for f in range(1, frames + 2):
+        if f == brake_at:  # the setters reach the live Bullet bodies
+            for obj, dyn in zip(handles.objects, dynamic):
+                if dyn:
+                    obj.rigid_body.linear_damping = max(obj.rigid_body.linear_damping, BRAKE_LINEAR_DAMPING)
+                    obj.rigid_body.angular_damping = max(obj.rigid_body.angular_damping, BRAKE_ANGULAR_DAMPING)
         scene.frame_set(f)
         if f > frames + 1 - (REST_WINDOW_FRAMES + 1):
             dg = bpy.context.evaluated_depsgraph_get()
@@ -466,9 +576,12 @@ def build_scene(description: dict, simulate: bool = True) -> SceneHandles:
     scene = reset_blender()
     table_d = description["table"]
     sx, sy = table_d["size_m"]
+    # A slab (top face at the object's z = 0) rather than a plane: Bullet's box for a plane has
+    # no thickness, and fast-falling objects tunnelled through it (measured: 1 in 20 scenes).
     bm = bmesh.new()
-    bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.5)
-    bmesh.ops.scale(bm, vec=Vector((sx, sy, 1.0)), verts=bm.verts)
+    bmesh.ops.create_cube(bm, size=1.0)
+    bmesh.ops.scale(bm, vec=Vector((sx, sy, TABLE_THICKNESS_M)), verts=bm.verts)
+    bmesh.ops.translate(bm, vec=Vector((0.0, 0.0, -TABLE_THICKNESS_M / 2)), verts=bm.verts)
     mesh = bpy.data.meshes.new("table")
     bm.to_mesh(mesh)
     bm.free()

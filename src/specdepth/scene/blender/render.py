@@ -41,7 +41,11 @@ from specdepth.io.normals import write_normals_exr
 from specdepth.scene.blender.build import build_scene, object_poses
 from specdepth.scene.description import camera_rotation, description_to_json
 
-BOUNDARY_RELATIVE_JUMP = 0.02
+BOUNDARY_RELATIVE_JUMP = 0.02  # across an instance change
+SELF_OCCLUSION_JUMP = 0.10  # within one instance
+#: Cycles' normal pass varies by ~5e-8 between identical renders (depth and index do not):
+#: normals are quantised to this step so that a sample renders to the same bytes.
+NORMAL_STEP = 1e-4
 #: Depth-pass values at or beyond this are background (Cycles writes a huge value there).
 BACKGROUND_DEPTH_M = 1e5
 THREADS = 2
@@ -60,10 +64,20 @@ def _configure_render(scene, description: dict, pass_dir: Path) -> None:
     c = scene.cycles
     c.device = "CPU"
     c.samples = int(r["samples"])
-    c.use_adaptive_sampling = False
+    c.use_adaptive_sampling = False  # measured: no gain at 16 samples (threshold 0.01 / 0.02)
+    # Cost settings (256x256, 16 samples, denoise; CPU-s of the render, 3 default scenes):
+    # light tree off 6.83 -> 5.35 (but see below), then the denoiser's FAST prefilter (colour
+    # and the albedo / normal guides denoised together instead of the guides first) 5.35 ->
+    # 3.91. sRGB RMSE against a 64-sample render, 0-255 scale: default 2.34, both 2.86.
+    # The light tree stays on: without it Cycles 5.0 rendered the same description differently
+    # in 4 of 5 fresh processes (2 spp, 32x32: pixels up to 209 levels apart), breaking the
+    # byte-identical samples the generator promises, although it was 1.5 CPU-s cheaper.
+    c.use_light_tree = True
     c.use_denoising = bool(r["denoise"])
     if r["denoise"]:
         c.denoiser = "OPENIMAGEDENOISE"
+        c.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+        c.denoising_prefilter = "FAST"
     c.seed = cycles_seed(description)
     c.use_animated_seed = False
     scene.render.threads_mode = "FIXED"
@@ -86,7 +100,7 @@ def _configure_render(scene, description: dict, pass_dir: Path) -> None:
     fo.format.media_type = "MULTI_LAYER_IMAGE"
     fo.format.file_format = "OPEN_EXR_MULTILAYER"
     fo.format.color_depth = "32"
-    fo.format.exr_codec = "ZIP"
+    fo.format.exr_codec = "NONE"  # a temporary file, read back at once: skip compression
     fo.directory = str(pass_dir)
     fo.file_name = "passes"
     for name, socket, kind in (("Image", "Image", "RGBA"), ("Depth", "Depth", "FLOAT"),
@@ -109,8 +123,14 @@ def _srgb8(linear: np.ndarray) -> np.ndarray:
     return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
 
 
-def boundaries(depth: np.ndarray, ids: np.ndarray, rel: float = BOUNDARY_RELATIVE_JUMP) -> np.ndarray:
-    """bool (H, W): depth jumps > ``rel`` between 4-neighbours, or two different object ids."""
+def boundaries(depth: np.ndarray, ids: np.ndarray, rel: float = BOUNDARY_RELATIVE_JUMP,
+               self_rel: float = SELF_OCCLUSION_JUMP) -> np.ndarray:
+    """bool (H, W), both pixels of each 4-neighbour pair on a depth boundary: surface against
+    background; a change of instance with a depth jump > ``rel`` (silhouettes against the table
+    and between objects) or between two different objects; within one instance, a jump
+    > ``self_rel`` (self-occlusion: a torus's hole, a mug's handle). The larger same-instance
+    threshold keeps the grazing far table, whose depth grows several % per pixel at low
+    resolution, from counting as a boundary."""
     out = np.zeros(depth.shape, dtype=bool)
     for axis in (0, 1):
         a = [slice(None)] * 2
@@ -118,11 +138,14 @@ def boundaries(depth: np.ndarray, ids: np.ndarray, rel: float = BOUNDARY_RELATIV
         a[axis], b[axis] = slice(None, -1), slice(1, None)
         za, zb = depth[tuple(a)], depth[tuple(b)]
         ia, ib = ids[tuple(a)], ids[tuple(b)]
-        lo = np.minimum(za, zb)
-        jump = ((za > 0) != (zb > 0)) | ((lo > 0) & (np.abs(za - zb) > rel * np.where(lo > 0, lo, 1)))
-        jump |= (ia != ib) & (ia > 0) & (ib > 0)
-        out[tuple(a)] |= jump
-        out[tuple(b)] |= jump
+        both = (za > 0) & (zb > 0)
+        jump = np.abs(za - zb) / np.where(both, np.minimum(za, zb), 1.0)
+        same = ia == ib
+        edge = (za > 0) != (zb > 0)
+        edge |= both & ~same & ((jump > rel) | ((ia > 0) & (ib > 0)))
+        edge |= both & same & (jump > self_rel)
+        out[tuple(a)] |= edge
+        out[tuple(b)] |= edge
     return out
 
 
@@ -196,7 +219,8 @@ def render_sample(description: dict, out_dir: str | Path) -> Path:
         n = np.where(surface[..., None], n / np.maximum(norm, 1e-12), 0.0)
         distance = float(np.linalg.norm(np.subtract(cam["look_at"], cam["position"])))
         bg = _background_normals(cam, depth.shape, max(10.0, 4 * distance))
-        normals = np.where(surface[..., None], n, bg).astype(np.float32)
+        normals = np.where(surface[..., None], n, bg)
+        normals = (np.round(normals / NORMAL_STEP) * NORMAL_STEP).astype(np.float32)
         ids = np.where(has, np.round(p["index"]), 0).astype(np.uint8)
         write_color(tmp / "color.png", _srgb8(p["rgb"]))
         write_depth_exr(tmp / "depth.exr", depth)

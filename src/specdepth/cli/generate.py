@@ -1,0 +1,300 @@
+"""``specdepth generate``: render a synthetic dataset (Blender Cycles, CPU), resumable.
+
+Sample ``i`` is drawn from (seed, i) only (:mod:`specdepth.scene.sampling`) and rendered with a
+noise seed from (seed, i) and a fixed thread count, so one command gives byte-identical files
+whatever the worker count or the order. Each sample appears as ``OUT/<6-digit index>/`` only
+once complete (rendered into a temporary folder, then renamed); a run that is stopped leaves
+complete samples only, and the same command again renders only the missing ones.
+
+Workers are processes of the ``spawn`` context; each imports Blender once and takes indices from
+one shared queue. Blender's own console output is sent to /dev/null in the workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import queue
+import re
+import signal
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from specdepth.cli.console import console
+from specdepth.errors import InputError
+from specdepth.scene import HDRI_SUFFIXES, PRESET_NAMES, TEXTURE_SUFFIXES, SamplingSettings, custom, scan_asset_folder
+from specdepth.scene.dataset import MODES, SAMPLER_MODES, dataset_settings, open_dataset, sample_dir
+
+DEFAULT_FOV_DEG = 40.0
+_POLL_S = 0.2
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    defaults = SamplingSettings()
+    p = sub.add_parser(
+        "generate", help="render a synthetic dataset (Blender), resumable and deterministic",
+        description="Render COUNT synthetic samples into OUT/<6-digit index>/ (color.png, depth.exr, normals.exr, "
+                    "mask.png, boundary.png, camera.json, scene.json) plus OUT/dataset.json. Sample i depends only "
+                    "on (--seed, i): the same command gives the same samples on any machine and any worker count "
+                    "(colour, depth, mask, boundary and JSON byte-identical; normals to ~1e-7, Cycles' normal pass "
+                    "is not bit-exact). Stopped runs keep their complete samples; run the same command again to render the "
+                    "missing ones.")
+    p.add_argument("output", type=Path, metavar="OUT", help="dataset folder (created if needed)")
+    p.add_argument("--count", type=int, required=True, metavar="N", help="number of samples (indices 0 .. N-1)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="dataset seed (default 0)")
+    p.add_argument("--mode", choices=MODES, default="depth",
+                   help="depth: objects dropped on a table (thesis III.2); material: one object, random "
+                        "material (thesis IV.2) (default depth)")
+    p.add_argument("--camera", choices=PRESET_NAMES, default=None, metavar="PRESET",
+                   help=f"camera preset: {', '.join(PRESET_NAMES)} (default {defaults.camera}); "
+                        "or use --resolution/--fov")
+    p.add_argument("--resolution", default=None, metavar="WxH",
+                   help="custom centred pinhole camera of W x H pixels (instead of --camera)")
+    p.add_argument("--fov", type=float, default=None, metavar="DEG",
+                   help=f"horizontal field of view of the --resolution camera (default {DEFAULT_FOV_DEG:g})")
+    p.add_argument("--samples", type=int, default=defaults.render_samples, metavar="SPP",
+                   help=f"Cycles samples per pixel (default {defaults.render_samples})")
+    p.add_argument("--no-denoise", action="store_true", help="switch off OpenImageDenoise")
+    p.add_argument("--shapes", choices=("train", "heldout"), default="train",
+                   help="shape split: train or heldout (shapes never seen in training) (default train)")
+    p.add_argument("--textures", type=Path, default=None, metavar="DIR",
+                   help=f"folder of texture images ({', '.join(TEXTURE_SUFFIXES)}); default scikit-image's images")
+    p.add_argument("--hdris", type=Path, default=None, metavar="DIR",
+                   help=f"folder of HDRI environments ({', '.join(HDRI_SUFFIXES)}); default none")
+    p.add_argument("--settle-frames", type=int, default=defaults.settle_frames, metavar="F",
+                   help=f"physics frames to let objects settle (depth mode; default {defaults.settle_frames})")
+    p.add_argument("--workers", type=int, default=1, metavar="K",
+                   help="render processes (each renders with 2 threads; default 1)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS", help="Ray cluster address (not available yet)")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder of other settings or another generator version (mixes datasets; "
+                        "existing samples are never overwritten)")
+    p.set_defaults(run=run)
+
+
+def _camera(args: argparse.Namespace):
+    if args.resolution is None:
+        if args.fov is not None:
+            raise InputError("--fov needs --resolution WxH (presets have a fixed field of view)")
+        return args.camera or SamplingSettings().camera
+    if args.camera is not None:
+        raise InputError("give either --camera or --resolution, not both")
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.resolution)
+    if not m:
+        raise InputError(f"--resolution must look like 424x240, got {args.resolution!r}")
+    return custom(int(m[1]), int(m[2]), DEFAULT_FOV_DEG if args.fov is None else args.fov)
+
+
+def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
+    if args.count <= 0:
+        raise InputError(f"--count must be positive, got {args.count}")
+    if args.seed < 0:
+        raise InputError(f"--seed must not be negative, got {args.seed}")
+    if args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.samples < 1:
+        raise InputError(f"--samples must be at least 1, got {args.samples}")
+    if args.settle_frames < 1:
+        raise InputError(f"--settle-frames must be at least 1, got {args.settle_frames}")
+    textures = tuple(scan_asset_folder(args.textures, TEXTURE_SUFFIXES)) if args.textures else ()
+    hdris = tuple(scan_asset_folder(args.hdris, HDRI_SUFFIXES)) if args.hdris else ()
+    return SamplingSettings(split=args.shapes, camera=_camera(args), texture_files=textures, hdri_files=hdris,
+                            render_samples=args.samples, denoise=not args.no_denoise,
+                            settle_frames=args.settle_frames)
+
+
+# ---------------------------------------------------------------------------------------------
+# Worker processes
+
+
+# Blender adds its script folders (holding a pure-Python ``bpy`` package) to sys.path; a spawned
+# child inherits a parent's sys.path, and that package would shadow the real ``bpy`` module.
+_BLENDER_SCRIPTS = re.compile(r"[\\/](bpy|blender)[\\/]\d+\.\d+[\\/]scripts([\\/]|$)")
+
+
+def _worker(tasks, results, stop, out: str, mode: str, seed: int, settings: SamplingSettings) -> None:
+    """Render the indices taken from ``tasks`` until a None or ``stop``; report on ``results``.
+
+    Stopping happens between samples only: an exception raised by a signal handler during a
+    render lands in Cycles' Python callbacks, which swallow it. A sample in progress is
+    finished (or, if the parent kills the process, left as a temporary folder that the next
+    run removes)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which sets ``stop``
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    pid = os.getpid()
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)  # Blender's "Fra:", "Saved:" lines
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        if "bpy" not in sys.modules:
+            sys.path[:] = [p for p in sys.path if not _BLENDER_SCRIPTS.search(p)]
+        from specdepth.scene.blender import render_sample
+        from specdepth.scene.sampling import SAMPLERS
+
+        sampler = SAMPLERS[SAMPLER_MODES[mode]]
+        results.put(("ready", None, pid))
+        while not stop.is_set():
+            index = tasks.get()
+            if index is None or stop.is_set():
+                break
+            results.put(("start", index, pid))
+            t0 = time.perf_counter()
+            try:
+                render_sample(sampler(seed, index, settings), sample_dir(out, index))
+            except FileExistsError:
+                results.put(("skip", index, pid))
+                continue
+            except Exception:
+                results.put(("fail", index, traceback.format_exc()))
+                continue
+            results.put(("done", index, time.perf_counter() - t0))
+    except KeyboardInterrupt:
+        pass
+    except Exception:
+        results.put(("crash", None, traceback.format_exc()))
+
+
+@dataclass
+class RunResult:
+    rendered: list[int] = field(default_factory=list)
+    failed: dict[int, str] = field(default_factory=dict)
+    seconds: float = 0.0
+    interrupted: bool = False
+
+
+def _progress():
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def render(self, task):
+            n, t = task.fields.get("rendered", 0), task.elapsed or 0.0
+            return Text(f"{60.0 * n / t:.1f} samples/min" if n and t > 0 else "-- samples/min", style="cyan")
+
+    return Progress(TextColumn("[bold]rendering[/bold]"), BarColumn(), MofNCompleteColumn(), RateColumn(),
+                    TextColumn("ETA"), TimeRemainingColumn(), console=console, transient=False)
+
+
+def render_indices(out: Path, indices: list[int], total: int, mode: str, seed: int, settings: SamplingSettings,
+                   workers: int) -> RunResult:
+    """Render ``indices`` with ``workers`` spawned processes, showing progress of ``total``."""
+    import multiprocessing
+
+    result = RunResult()
+    if not indices:
+        return result
+    ctx = multiprocessing.get_context("spawn")
+    tasks, results, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
+    tasks.cancel_join_thread()  # never block exit on unsent indices
+    for i in indices:
+        tasks.put(i)
+    n_workers = min(workers, len(indices))
+    for _ in range(n_workers):
+        tasks.put(None)
+    procs = [ctx.Process(target=_worker, args=(tasks, results, stop, str(out), mode, seed, settings), daemon=True)
+             for _ in range(n_workers)]
+    pending = set(indices)
+    in_flight: dict[int, int] = {}  # pid -> index
+    t0 = time.perf_counter()
+    progress = _progress()
+    try:
+        with progress:
+            task = progress.add_task("render", total=total, completed=total - len(indices), rendered=0)
+            for p in procs:
+                p.start()
+            while pending:
+                try:
+                    kind, index, info = results.get(timeout=_POLL_S)
+                except queue.Empty:
+                    dead = [p for p in procs if not p.is_alive()]
+                    for p in dead:
+                        lost = in_flight.pop(p.pid, None)
+                        if lost is not None and lost in pending:
+                            pending.discard(lost)
+                            result.failed[lost] = f"worker {p.pid} died (exit code {p.exitcode})"
+                    if len(dead) == len(procs):
+                        # a worker that died before taking its indices leaves them unrendered
+                        for i in sorted(pending):
+                            result.failed[i] = "no worker left to render it"
+                        pending.clear()
+                    continue
+                if kind == "start":
+                    in_flight[info] = index
+                elif kind in ("done", "skip", "fail"):
+                    pending.discard(index)
+                    for pid, i in list(in_flight.items()):
+                        if i == index:
+                            del in_flight[pid]
+                    if kind == "fail":
+                        result.failed[index] = info
+                    else:
+                        result.rendered.append(index) if kind == "done" else None
+                        progress.update(task, advance=1, rendered=len(result.rendered))
+                elif kind == "crash":
+                    result.failed[-1 - len(result.failed)] = info
+    except KeyboardInterrupt:
+        result.interrupted = True
+        stop.set()
+        console.print(f"[yellow]stopping:[/yellow] letting {len(in_flight)} render(s) in progress finish "
+                      "(Ctrl-C again to kill them; their temporary folders are removed by the next run)")
+        try:
+            for p in procs:
+                p.join()
+        except KeyboardInterrupt:
+            for p in procs:
+                p.kill()
+    finally:
+        stop.set()
+        for p in procs:
+            p.join(timeout=60)
+            if p.is_alive():
+                p.kill()
+                p.join()
+        tasks.close()
+        results.close()
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _first_line_of_error(tb: str) -> str:
+    lines = [line for line in tb.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else tb
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.ray is not None:
+        raise InputError("Ray fan-out is not available yet; use --workers K on one machine")
+    settings = settings_from_args(args)
+    if importlib.util.find_spec("bpy") is None:
+        raise InputError("generate needs Blender as a Python module: pip install 'specdepth[render]'")
+    ident = dataset_settings(args.mode, args.seed, settings)
+    with open_dataset(args.output, ident, force=args.force, count=args.count) as ds:
+        todo = [i for i in ds.missing() if i < args.count]
+        present = args.count - len(todo)
+        k = settings.intrinsics()
+        console.print(f"dataset [bold]{args.output}[/bold]: {args.mode} mode, seed {args.seed}, "
+                      f"{k.width}x{k.height}, {settings.render_samples} spp; {present} of {args.count} present, "
+                      f"{len(todo)} to render with {min(args.workers, max(len(todo), 1))} worker(s)")
+        try:
+            result = render_indices(args.output, todo, args.count, args.mode, args.seed, settings, args.workers)
+        finally:
+            manifest = ds.write_manifest()
+    rate = f", {60.0 * len(result.rendered) / result.seconds:.1f} samples/min" if result.rendered else ""
+    console.print(f"rendered {len(result.rendered)} new samples in {result.seconds:.1f} s{rate}; "
+                  f"{manifest['complete']} of {manifest['count']} complete in [bold]{args.output}[/bold] "
+                  f"(dataset.json)")
+    if result.failed:
+        first = next(iter(result.failed.values()))
+        failed = sorted(i for i in result.failed if i >= 0)
+        console.print(f"[red]error:[/red] {len(result.failed)} sample(s) failed ({failed[:10]}"
+                      f"{' ...' if len(failed) > 10 else ''}): {_first_line_of_error(first)}")
+        if os.environ.get("SPECDEPTH_DEBUG"):
+            print(first, file=sys.stderr)
+        return 1
+    if result.interrupted:
+        raise KeyboardInterrupt
+    return 0

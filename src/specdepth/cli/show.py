@@ -1,0 +1,114 @@
+"""``specdepth show``: a contact sheet of a generated dataset, for looking at it.
+
+One row per sample: colour | depth (colourised on the sample's own range, stated in metres) |
+normals ((n + 1) / 2 as RGB) | boundary | mask (instance ids, colourised; 0 = black).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from specdepth.cli.console import console, stage
+from specdepth.errors import InputError
+from specdepth.scene.dataset import present_indices, read_dataset, sample_dir
+
+COLUMNS = ("colour", "depth", "normals", "boundary", "mask")
+PANEL_IN = 1.8
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("show", help="contact sheet of a generated dataset (colour, depth, normals, boundary, mask)",
+                       description="Write a PNG with one row per sample of a dataset made by `specdepth generate`: "
+                                   "colour, depth (own range per sample), normals, boundaries and instance mask.")
+    p.add_argument("dataset", type=Path, metavar="OUT", help="dataset folder")
+    p.add_argument("--n", type=int, default=16, metavar="N", help="number of samples, lowest indices first (default 16)")
+    p.add_argument("--start", type=int, default=0, metavar="I", help="first sample index to show (default 0)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
+    p.set_defaults(run=run)
+
+
+def _mask_rgb(ids: np.ndarray) -> np.ndarray:
+    from matplotlib import colormaps
+
+    table = (colormaps["tab20"](np.arange(20))[:, :3] * 255 + 0.5).astype(np.uint8)
+    rgb = table[(ids.astype(int) - 1) % 20]
+    rgb[ids == 0] = 0
+    return rgb
+
+
+def load_panels(folder: Path) -> tuple[list[np.ndarray], str]:
+    """(the five RGB uint8 panels, depth-range label) of one sample folder."""
+    import cv2
+
+    from specdepth.io import read_boundaries, read_color, read_depth, read_normals
+    from specdepth.viz import colorize_depth, depth_range
+
+    color = read_color(folder / "color.png")
+    depth = read_depth(folder / "depth.exr")
+    normals = read_normals(folder / "normals.exr")
+    boundary = read_boundaries(folder / "boundary.png")
+    mask = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_UNCHANGED)
+    if mask is None:
+        raise InputError(f"{folder / 'mask.png'}: not readable as an image")
+    near, far = depth_range(depth)
+    panels = [color, colorize_depth(depth, near, far),
+              np.clip((normals + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8),
+              np.repeat((np.clip(boundary, 0, 1) * 255 + 0.5).astype(np.uint8)[..., None], 3, axis=2),
+              _mask_rgb(mask if mask.ndim == 2 else mask[..., 0])]
+    return panels, f"{near:.2f}-{far:.2f} m"
+
+
+def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from specdepth.io.atomic import atomic_write
+
+    rows = [(i, *load_panels(sample_dir(dataset, i))) for i in indices]
+    h, w = rows[0][1][0].shape[:2]
+    cell_h = PANEL_IN * h / w
+    fig, axes = plt.subplots(len(rows), len(COLUMNS), squeeze=False,
+                             figsize=(PANEL_IN * len(COLUMNS) + 0.5, cell_h * len(rows) + 0.5 + 0.25 * len(rows)),
+                             gridspec_kw={"left": 0.08, "right": 0.99, "bottom": 0.01, "top": 0.99, "wspace": 0.04,
+                                          "hspace": 0.25})
+    for r, (index, panels, depth_label) in enumerate(rows):
+        for c, (ax, name, image) in enumerate(zip(axes[r], COLUMNS, panels)):
+            ax.imshow(image, interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_title(f"{name} ({depth_label})" if name == "depth" else name, fontsize=7)
+            if c == 0:
+                ax.set_ylabel(f"{index:06d}", fontsize=8)
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    out: Path = args.dataset
+    if not out.is_dir():
+        raise InputError(f"{out}: {'not a folder' if out.exists() else 'folder not found'}; pass a dataset folder "
+                         "made by specdepth generate")
+    if args.n <= 0:
+        raise InputError(f"--n must be positive, got {args.n}")
+    if args.start < 0:
+        raise InputError(f"--start must not be negative, got {args.start}")
+    if args.output.suffix.lower() != ".png":
+        raise InputError(f"{args.output}: the contact sheet is a PNG; give a path ending in .png")
+    if args.output.is_dir():
+        raise InputError(f"{args.output}: is a folder; give a PNG file path")
+    if not args.output.parent.is_dir():
+        raise InputError(f"{args.output.parent}: folder not found for the contact sheet")
+    read_dataset(out)  # a broken dataset.json is a one-line error; a missing one is fine
+    indices = [i for i in present_indices(out) if i >= args.start][: args.n]
+    if not indices:
+        raise InputError(f"{out}: no sample folders (000000, 000001, ...){' from index ' + str(args.start) if args.start else ''}")
+    with stage(f"contact sheet of {len(indices)} sample(s)"):
+        contact_sheet(out, indices, args.output)
+    console.print(f"contact sheet: [bold]{args.output}[/bold] (samples {indices[0]:06d} .. {indices[-1]:06d})")
+    return 0
