@@ -6,7 +6,7 @@ renames it when complete, so a sample folder exists complete or not at all), plu
 ``OUT/dataset.json``::
 
     {"format": "specdepth.dataset/1",
-     "generator_version": "specdepth.scene.sampling/1",   # the scene sampler's version
+     "generator_version": "specdepth.scene.sampling/2",   # the scene sampler's version
      "specdepth_version": "0.1.0",                         # informative, not compared
      "settings": {...},   # SamplingSettings.to_dict() + mode, seed, camera_preset, resolution
      "count": 100,        # samples asked for (the largest --count so far)

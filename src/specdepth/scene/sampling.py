@@ -20,7 +20,7 @@ from specdepth.scene.description import FORMAT, validate_description
 from specdepth.scene.presets import fov_deg
 from specdepth.scene.settings import SamplingSettings
 
-GENERATOR_VERSION = "specdepth.scene.sampling/1"
+GENERATOR_VERSION = "specdepth.scene.sampling/2"
 TABLE_TOP_Z = 0.0
 _DIGITS = 6  # micrometres / 1e-6: compact JSON, far below any render's precision
 
@@ -171,10 +171,13 @@ def sample_environment(rng: np.random.Generator, settings: SamplingSettings) -> 
         radius, height = _u(rng, (1.2, 2.5)), _u(rng, (0.6, 2.0))
         light = {"position": [radius * math.cos(az), radius * math.sin(az), TABLE_TOP_Z + height],
                  "size_m": _u(rng, (0.2, 1.0)), "color": _tint(rng)}
+        # Power ranges put a white table's radiance near 0.3-1 (Standard view): irradiance from
+        # power P at ~1.8 m is about P / (4 pi r^2) = P / 40 W/m^2, so 2-4 lights of 8-40 W. The
+        # first ranges (30-300 W; emission 2-20) gave near-white studio and dark emitter scenes.
         if kind == "studio":  # area lights aimed at the table centre
-            light |= {"type": "area", "look_at": [0.0, 0.0, TABLE_TOP_Z], "power_w": _u(rng, (30.0, 300.0))}
+            light |= {"type": "area", "look_at": [0.0, 0.0, TABLE_TOP_Z], "power_w": _u(rng, (8.0, 40.0))}
         else:  # emissive objects (visible in reflections, not point-like)
-            light |= {"type": _pick(rng, ("sphere", "plane")), "emission_strength": _u(rng, (2.0, 20.0))}
+            light |= {"type": _pick(rng, ("sphere", "plane")), "emission_strength": _u(rng, (4.0, 30.0))}
         lights.append(light)
     return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.0, 0.3)),
             "params": {"background_color": _srgb_color(rng, 0.2, 0.9), "lights": lights}}
