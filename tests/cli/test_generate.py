@@ -11,6 +11,7 @@ import pytest
 
 from specdepth.cli.main import main
 from specdepth.scene.dataset import DATASET_FILE
+from specdepth.scene.sample import SAMPLE_FILES
 
 pytest.importorskip("bpy")
 
@@ -19,11 +20,10 @@ from specdepth.scene.blender.render import NORMAL_STEP  # noqa: E402
 
 ARGS = ["--count", "3", "--seed", "5", "--resolution", "32x32", "--samples", "2", "--settle-frames", "5",
         "--no-denoise"]
-FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
 # Cycles' colour and normal passes vary by ~1 ulp between identical renders: colour is
 # quantised to 8 bits and normals to NORMAL_STEP, so they come out identical, except that a
 # value right at a rounding edge can land one step apart: normals are compared to one step.
-EXACT = tuple(f for f in FILES if f != "normals.exr")
+EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr")
 
 
 def _generate(out, *extra):
@@ -62,7 +62,7 @@ def test_first_run_writes_samples_and_dataset_json(first, capfd):
     names = sorted(p.name for p in out.iterdir())
     assert names == [".generate.lock", "000000", "000001", "000002", DATASET_FILE]
     for i in range(3):
-        assert sorted(p.name for p in (out / f"{i:06d}").iterdir()) == sorted(FILES)
+        assert sorted(p.name for p in (out / f"{i:06d}").iterdir()) == sorted(SAMPLE_FILES)
     meta = json.loads((out / DATASET_FILE).read_text())
     assert meta["count"] == 3 and meta["complete"] == 3 and meta["mixed"] is False
     s = meta["settings"]

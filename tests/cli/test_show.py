@@ -22,6 +22,8 @@ def _fake_dataset(root, n=3, size=(24, 32)):
         write_normals_exr(d / "normals.exr", np.tile(np.float32([0, 0, -1]), (h, w, 1)))
         write_color(d / "mask.png", (np.arange(w)[None, :] // 8 * np.ones((h, 1))).astype(np.uint8))
         write_boundaries_png(d / "boundary.png", (rng.random((h, w)) > 0.8).astype(np.float32))
+        for name in ("camera.json", "scene.json"):  # a sample is complete or absent
+            (d / name).write_text("{}\n")
     (root / ".000009.tmp-00ff00ff").mkdir()  # an unfinished render is not a sample
     return root
 

@@ -17,25 +17,15 @@ from specdepth.geometry.normals import normals_from_depth  # noqa: E402
 from specdepth.io import read_color, read_depth, read_normals  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
+from specdepth.scene.sample import SAMPLE_FILES, read_sample  # noqa: E402
 from specdepth.scene.blender import render_sample  # noqa: E402
 from specdepth.scene.blender.build import make_shape_object, reset_blender  # noqa: E402
 from specdepth.scene.description import camera_rotation, project  # noqa: E402
 
 HELDOUT = SamplingSettings(split="heldout", camera=custom(64, 64, 40.0), render_samples=4, denoise=False,
                            min_objects=3, max_objects=4)
-FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
 
 
-def _load(folder):
-    return {
-        "color": read_color(folder / "color.png"),
-        "depth": read_depth(folder / "depth.exr"),
-        "normals": read_normals(folder / "normals.exr"),
-        "mask": cv2.imread(str(folder / "mask.png"), cv2.IMREAD_UNCHANGED),
-        "boundary": cv2.imread(str(folder / "boundary.png"), cv2.IMREAD_UNCHANGED),
-        "camera": json.loads((folder / "camera.json").read_text()),
-        "scene": json.loads((folder / "scene.json").read_text()),
-    }
 
 
 @pytest.mark.parametrize("shape", list(catalog.shapes_in("heldout")))
@@ -61,8 +51,8 @@ def test_heldout_tabletop_renders(tmp_path):
     d = sample_tabletop(1, 0, HELDOUT)
     assert {o["shape"] for o in d["objects"]} <= set(catalog.shapes_in("heldout"))
     folder = render_sample(d, tmp_path / "h")
-    s = _load(folder)
-    assert sorted(p.name for p in folder.iterdir()) == sorted(FILES)
+    s = read_sample(folder)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(SAMPLE_FILES)
     assert s["color"].shape == (64, 64, 3) and s["depth"].shape == (64, 64)
     # normals agree with the depth map (as the train render test)
     nd, ok = normals_from_depth(s["depth"], Intrinsics(**s["camera"]["intrinsics"]))
@@ -136,7 +126,7 @@ def test_hdri_environment_renders(tmp_path):
               "position": [o["position"][0], o["position"][1], size / 2]}
         o["material"] |= {"base_color": [0.8, 0.8, 0.8], "metallic": 0.0, "roughness": 1.0,
                           "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
-        renders[name] = _load(render_sample(d, tmp_path / name))
+        renders[name] = read_sample(render_sample(d, tmp_path / name))
     s = renders["sun"]
     colour = s["color"].astype(float)
     dark_env = renders["nosun"]["color"].astype(float)

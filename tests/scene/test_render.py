@@ -14,37 +14,27 @@ from specdepth.geometry.normals import normals_from_depth  # noqa: E402
 from specdepth.io import read_color, read_depth, read_normals  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
+from specdepth.scene.sample import SAMPLE_FILES, read_sample  # noqa: E402
 from specdepth.scene.blender import build_scene, render_sample  # noqa: E402
 from specdepth.scene.blender.build import make_shape_object, reset_blender  # noqa: E402
 from specdepth.scene.description import project  # noqa: E402
 
 SETTINGS = SamplingSettings(camera=custom(64, 64, 40.0), render_samples=4, denoise=False,
                             settle_frames=150, min_objects=3, max_objects=4)
-FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
 
 
-def _load(folder):
-    return {
-        "color": read_color(folder / "color.png"),
-        "depth": read_depth(folder / "depth.exr"),
-        "normals": read_normals(folder / "normals.exr"),
-        "mask": cv2.imread(str(folder / "mask.png"), cv2.IMREAD_UNCHANGED),
-        "boundary": cv2.imread(str(folder / "boundary.png"), cv2.IMREAD_UNCHANGED),
-        "camera": json.loads((folder / "camera.json").read_text()),
-        "scene": json.loads((folder / "scene.json").read_text()),
-    }
 
 
 @pytest.fixture(scope="module")
 def tabletop(tmp_path_factory):
     root = tmp_path_factory.mktemp("render")
     d = sample_tabletop(1, 0, SETTINGS)
-    return d, _load(render_sample(d, root / "a")), _load(render_sample(d, root / "b")), root
+    return d, read_sample(render_sample(d, root / "a")), read_sample(render_sample(d, root / "b")), root
 
 
 def test_files_dtypes_and_shapes(tabletop):
     d, s, _, root = tabletop
-    assert sorted(p.name for p in (root / "a").iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in (root / "a").iterdir()) == sorted(SAMPLE_FILES)
     assert not [p for p in root.iterdir() if p.name.startswith(".")]  # no temporary left
     assert s["color"].dtype == np.uint8 and s["color"].shape == (64, 64, 3)
     assert s["depth"].dtype == np.float32 and s["depth"].shape == (64, 64)
@@ -123,7 +113,7 @@ def test_train_shapes_fit_their_dimensions(shape):
 
 def test_material_mode_renders(tmp_path):
     d = sample_material_scene(3, 0, SETTINGS)
-    s = _load(render_sample(d, tmp_path / "m"))
+    s = read_sample(render_sample(d, tmp_path / "m"))
     pose = s["scene"]["settled"][0]
     assert pose["position"] == pytest.approx(d["objects"][0]["position"], abs=1e-6)  # static
     u, v, _ = project(d["camera"], np.array([pose["position"]]))[0]
@@ -154,7 +144,7 @@ def test_principal_point_shift(tmp_path):
     for cx, cy in [(31.5, 31.5), (22.0, 40.0)]:
         d = sample_material_scene(3, 0, SamplingSettings(camera=Intrinsics(64, 64, f, f, cx, cy),
                                                          render_samples=1, denoise=False))
-        mask = _load(render_sample(d, tmp_path / f"{cx}_{cy}"))["mask"]
+        mask = read_sample(render_sample(d, tmp_path / f"{cx}_{cy}"))["mask"]
         vs, us = np.nonzero(mask == 1)
         u, v, _ = project(d["camera"], np.array([d["objects"][0]["position"]]))[0]
         offsets.append((us.mean() - u, vs.mean() - v))

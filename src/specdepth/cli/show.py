@@ -41,23 +41,15 @@ def _mask_rgb(ids: np.ndarray) -> np.ndarray:
 
 def load_panels(folder: Path) -> tuple[list[np.ndarray], str]:
     """(the five RGB uint8 panels, depth-range label) of one sample folder."""
-    import cv2
-
-    from specdepth.io import read_boundaries, read_color, read_depth, read_normals
+    from specdepth.scene.sample import read_sample
     from specdepth.viz import colorize_depth, depth_range
 
-    color = read_color(folder / "color.png")
-    depth = read_depth(folder / "depth.exr")
-    normals = read_normals(folder / "normals.exr")
-    boundary = read_boundaries(folder / "boundary.png")
-    mask = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_UNCHANGED)
-    if mask is None:
-        raise InputError(f"{folder / 'mask.png'}: not readable as an image")
-    near, far = depth_range(depth)
-    panels = [color, colorize_depth(depth, near, far),
-              np.clip((normals + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8),
-              np.repeat((np.clip(boundary, 0, 1) * 255 + 0.5).astype(np.uint8)[..., None], 3, axis=2),
-              _mask_rgb(mask if mask.ndim == 2 else mask[..., 0])]
+    s = read_sample(folder)
+    near, far = depth_range(s["depth"])
+    panels = [s["color"], colorize_depth(s["depth"], near, far),
+              np.clip((s["normals"] + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8),
+              np.repeat(s["boundary"][..., None], 3, axis=2),
+              _mask_rgb(s["mask"])]
     return panels, f"{near:.2f}-{far:.2f} m"
 
 

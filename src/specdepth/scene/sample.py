@@ -1,0 +1,40 @@
+"""One rendered sample folder (``OUT/<6-digit index>/``): its files, and reading them back.
+
+Blender-free: what the renderer writes (:mod:`specdepth.scene.blender.render`) and what
+``specdepth show`` and the tests read."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from specdepth.errors import InputError
+from specdepth.io import read_color, read_depth, read_normals
+from specdepth.jsonfile import read_json
+
+SAMPLE_FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
+
+
+def _read_uint8_png(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise InputError(f"{path}: not readable as an image")
+    return image if image.ndim == 2 else image[..., 0]
+
+
+def read_sample(folder: str | Path) -> dict:
+    """Every file of a sample: color uint8 (H, W, 3), depth float32 (H, W) metres, normals
+    float32 (H, W, 3), mask and boundary as stored (uint8 (H, W): instance ids; 255 on
+    boundaries), camera and scene as parsed JSON."""
+    folder = Path(folder)
+    return {
+        "color": read_color(folder / "color.png"),
+        "depth": read_depth(folder / "depth.exr"),
+        "normals": read_normals(folder / "normals.exr"),
+        "mask": _read_uint8_png(folder / "mask.png"),
+        "boundary": _read_uint8_png(folder / "boundary.png"),
+        "camera": read_json(folder / "camera.json", "a sample's camera.json"),
+        "scene": read_json(folder / "scene.json", "a sample's scene.json"),
+    }
