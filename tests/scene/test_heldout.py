@@ -1,6 +1,5 @@
 """Held-out shapes and HDRI environments, rendered by Blender (64x64, few samples)."""
 
-import json
 import math
 
 import numpy as np
@@ -8,43 +7,21 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-import bmesh  # noqa: E402
 import cv2  # noqa: E402
 
 from specdepth.camera import Intrinsics  # noqa: E402
 from specdepth.colorspace import srgb_to_linear  # noqa: E402
 from specdepth.geometry.normals import normals_from_depth  # noqa: E402
-from specdepth.io import read_color, read_depth, read_normals  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
 from specdepth.scene.sample import SAMPLE_FILES, read_sample  # noqa: E402
 from specdepth.scene.blender import render_sample  # noqa: E402
-from specdepth.scene.blender.build import make_shape_object, reset_blender  # noqa: E402
 from specdepth.scene.description import camera_rotation, project  # noqa: E402
 
 HELDOUT = SamplingSettings(split="heldout", camera=custom(64, 64, 40.0), render_samples=4, denoise=False,
                            min_objects=3, max_objects=4)
 
 
-
-
-@pytest.mark.parametrize("shape", list(catalog.shapes_in("heldout")))
-def test_heldout_shapes_fit_their_dimensions(shape):
-    reset_blender()
-    dims = [0.08, 0.05, 0.03]
-    params = {k: (v.lo + v.hi) / 2 for k, v in catalog.SHAPES[shape].params.items()}
-    obj = make_shape_object("o", shape, dims, params)
-    bpy.context.view_layer.update()
-    assert list(obj.dimensions) == pytest.approx(dims, abs=1e-6)
-    corners = np.array([c[:] for c in obj.bound_box])
-    assert (corners.min(0) + corners.max(0)) / 2 == pytest.approx([0, 0, 0], abs=1e-6)
-    bm = bmesh.new()
-    bm.from_mesh(obj.data)
-    # Outward normals: positive signed volume (the mug's handle is an open tube in its wall).
-    assert bm.calc_volume(signed=True) > 0
-    open_edges = sum(not e.is_manifold for e in bm.edges)
-    assert open_edges == (24 if shape == "mug" else 0)  # the handle's two 12-vertex ends
-    bm.free()
 
 
 def test_heldout_tabletop_renders(tmp_path):

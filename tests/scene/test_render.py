@@ -7,11 +7,11 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import bmesh  # noqa: E402
 import cv2  # noqa: E402
 
 from specdepth.camera import Intrinsics  # noqa: E402
 from specdepth.geometry.normals import normals_from_depth  # noqa: E402
-from specdepth.io import read_color, read_depth, read_normals  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
 from specdepth.scene.sample import SAMPLE_FILES, read_sample  # noqa: E402
@@ -99,8 +99,8 @@ def test_refuses_existing_folder(tabletop, tmp_path):
         render_sample(d, tmp_path / "x")
 
 
-@pytest.mark.parametrize("shape", list(catalog.shapes_in("train")))
-def test_train_shapes_fit_their_dimensions(shape):
+@pytest.mark.parametrize("shape", list(catalog.shapes_in("train")) + list(catalog.shapes_in("heldout")))
+def test_shapes_fit_their_dimensions(shape):
     reset_blender()
     dims = [0.08, 0.05, 0.03]
     params = {k: (v.lo + v.hi) / 2 for k, v in catalog.SHAPES[shape].params.items()}
@@ -109,6 +109,14 @@ def test_train_shapes_fit_their_dimensions(shape):
     assert list(obj.dimensions) == pytest.approx(dims, abs=1e-6)
     corners = np.array([c[:] for c in obj.bound_box])
     assert (corners.min(0) + corners.max(0)) / 2 == pytest.approx([0, 0, 0], abs=1e-6)
+    if shape in catalog.shapes_in("heldout"):  # revolved profiles: closed, outward normals
+        bm = bmesh.new()
+        bm.from_mesh(obj.data)
+        # Outward normals: positive signed volume (the mug's handle is an open tube in its wall).
+        assert bm.calc_volume(signed=True) > 0
+        open_edges = sum(not e.is_manifold for e in bm.edges)
+        assert open_edges == (24 if shape == "mug" else 0)  # the handle's two 12-vertex ends
+        bm.free()
 
 
 def test_material_mode_renders(tmp_path):

@@ -36,7 +36,7 @@ from specdepth.errors import InputError
 from specdepth.jsonfile import read_json
 from specdepth.io.atomic import atomic_write
 from specdepth.scene import catalog
-from specdepth.scene.catalog import Choice, Float
+from specdepth.scene.catalog import Choice
 
 FORMAT = 1
 MODES = ("tabletop", "material")
