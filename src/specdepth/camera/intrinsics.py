@@ -9,7 +9,6 @@ under a key such as ``"color_intrinsics"``.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -17,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from specdepth.errors import InputError
-from specdepth.jsonfile import read_json
+from specdepth.jsonfile import read_json, write_json
 
 
 @dataclass(frozen=True)
@@ -112,5 +111,5 @@ def load_intrinsics(path: str | Path) -> Intrinsics:
 
 
 def save_intrinsics(intrinsics: Intrinsics, path: str | Path) -> None:
-    """Write ``{"width", "height", "fx", "fy", "cx", "cy"}`` JSON."""
-    Path(path).write_text(json.dumps(intrinsics.to_dict(), indent=2) + "\n")
+    """Write ``{"width", "height", "fx", "fy", "cx", "cy"}`` JSON (atomically)."""
+    write_json(path, intrinsics.to_dict())

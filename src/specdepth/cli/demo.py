@@ -17,7 +17,7 @@ from specdepth.eval.metrics import depth_metrics
 from specdepth.io import (read_depth, write_boundaries_png, write_color, write_depth_exr, write_depth_png,
                           write_normals_exr)
 from specdepth.pipeline import CorrectionConfig, correct_depth
-from specdepth.pipeline.outputs import write_json
+from specdepth.jsonfile import write_json
 from specdepth.synthetic import make_tabletop_scene
 
 

@@ -3,8 +3,6 @@ and a JSON report. Every file is written under a temporary name and renamed."""
 
 from __future__ import annotations
 
-import json
-import math
 import time
 from pathlib import Path
 
@@ -12,7 +10,8 @@ import numpy as np
 
 from specdepth.camera import Intrinsics
 from specdepth.geometry.backproject import point_cloud
-from specdepth.io import atomic_write, write_depth_npy, write_depth_png, write_point_cloud_ply
+from specdepth.io import write_depth_npy, write_depth_png, write_point_cloud_ply
+from specdepth.jsonfile import write_json
 from specdepth.pipeline.correct import CorrectionResult
 from specdepth.viz import comparison_figure
 
@@ -32,24 +31,6 @@ def unanchored_to_zero(completed: np.ndarray) -> np.ndarray:
     observed depth reaches (e.g. a shiny object without any raw depth inside its boundaries);
     zeroing them keeps the PNG, the .npy and the point cloud consistent and writable."""
     return np.where(completed >= PNG_DEPTH_SCALE / 2, completed, 0.0).astype(np.float32)
-
-
-def json_safe(value):
-    """``value`` with NaN/inf floats (e.g. the metrics of an empty region) as None: strict JSON."""
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def write_json(path: Path, data: dict) -> None:
-    """Write ``data`` as strict JSON (NaN/inf become null). Atomic."""
-    text = json.dumps(json_safe(data), indent=2, allow_nan=False)
-    with atomic_write(path) as tmp:
-        tmp.write_text(text + "\n")
 
 
 def write_frame_outputs(out_dir: Path, color: np.ndarray, raw: np.ndarray, result: CorrectionResult,

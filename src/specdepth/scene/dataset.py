@@ -32,7 +32,7 @@ from pathlib import Path
 
 from specdepth import __version__
 from specdepth.errors import InputError
-from specdepth.io.atomic import atomic_write
+from specdepth.jsonfile import write_json
 from specdepth.scene.sampling import GENERATOR_VERSION
 from specdepth.scene.settings import SamplingSettings
 
@@ -153,8 +153,7 @@ class Dataset:
     def write_manifest(self) -> dict:
         """Recount the complete samples and write dataset.json atomically."""
         self.manifest["complete"] = len(present_indices(self.path, self.count))
-        with atomic_write(self.path / DATASET_FILE) as tmp:
-            tmp.write_text(json.dumps(self.manifest, indent=2) + "\n")
+        write_json(self.path / DATASET_FILE, self.manifest)
         return self.manifest
 
     def close(self) -> None:
