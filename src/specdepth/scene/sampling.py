@@ -20,7 +20,26 @@ from specdepth.scene.description import FORMAT, validate_description
 from specdepth.scene.presets import fov_deg
 from specdepth.scene.settings import SamplingSettings
 
-GENERATOR_VERSION = "specdepth.scene.sampling/2"
+GENERATOR_VERSION = "specdepth.scene.sampling/3"
+
+# Physics of the settle (recorded in each description's ``physics``; the Blender layer's
+# build.settle runs them). Bullet has no rolling resistance: with the description's damping
+# alone, cylinders on their side and spheres rolled on (one off the table) and convex hulls
+# rocked at frame 150 (9 of 20 default scenes moved >= 1 mm in the last 10 frames). So from
+# BRAKE_AFTER_S (simulated) -- once the drops have landed (a 1 m drop takes 0.45 s) and before a
+# roll gets far -- the dynamic bodies' damping is raised to the BRAKE_* values (fractions of
+# velocity lost per second): 20 default scenes, 150 frames, max rest motion 0.14 mm.
+# A slow topple can still be under way at settle_frames (a held-out bottle: 1.7 mm and 9 deg
+# over the last 10 frames at 150 frames, 0.03 mm at 250), so the settle goes on, up to
+# SETTLE_EXTENSION x settle_frames, until no bounding-box corner moved more than
+# REST_TOLERANCE_M over the last 10 frames.
+PHYSICS_SUBSTEPS = 10  # Bullet sub-steps per frame (cost is roughly linear in both)
+PHYSICS_SOLVER_ITERATIONS = 20
+BRAKE_AFTER_S = 1.0
+BRAKE_LINEAR_DAMPING = 0.8
+BRAKE_ANGULAR_DAMPING = 0.99
+SETTLE_EXTENSION = 3
+REST_TOLERANCE_M = 0.0005
 TABLE_TOP_Z = 0.0
 _DIGITS = 6  # micrometres / 1e-6: compact JSON, far below any render's precision
 
@@ -275,7 +294,14 @@ def sample_tabletop(seed: int, index: int, settings: SamplingSettings = Sampling
                 "rotation_quat_wxyz": _random_quaternion(rng), "dynamic": True}
     physics = {"settle_frames": settings.settle_frames, "fps": 24, "friction": 0.6,
                # damping so objects come to rest within settle_frames (DESIGN: they still rolled)
-               "linear_damping": 0.2, "angular_damping": 0.5}
+               "linear_damping": 0.2, "angular_damping": 0.5,
+               # and the braking and rest check of the Blender layer (build.settle), recorded
+               # so that scene.json alone rebuilds the same settle
+               "substeps": PHYSICS_SUBSTEPS, "solver_iterations": PHYSICS_SOLVER_ITERATIONS,
+               "brake_after_s": BRAKE_AFTER_S, "brake_linear_damping": BRAKE_LINEAR_DAMPING,
+               "brake_angular_damping": BRAKE_ANGULAR_DAMPING,
+               "max_settle_frames": SETTLE_EXTENSION * settings.settle_frames,
+               "rest_tolerance_m": REST_TOLERANCE_M}
     return _finish(_header(seed, index, "tabletop", settings) | {
         "camera": _camera(settings, cam, target), "table": table, "environment": environment,
         "objects": objects, "lights": [], "physics": physics, "render": _render(settings)})

@@ -18,6 +18,7 @@ import bmesh
 import numpy as np
 from mathutils import Matrix, Quaternion, Vector
 
+from specdepth.scene import sampling as _physics_defaults  # the settle's parameters, for old descriptions
 from specdepth.scene.description import camera_rotation
 
 #: Rigid-body collision margin (metres). Blender's default (0.04) is bigger than the objects.
@@ -26,19 +27,6 @@ COLLISION_MARGIN_M = 0.0005
 REST_WINDOW_FRAMES = 10
 #: The table is a slab this thick (metres) below its top plane.
 TABLE_THICKNESS_M = 0.05
-#: Bullet sub-steps per frame and constraint-solver iterations (cost is roughly linear in both).
-PHYSICS_SUBSTEPS = 10
-PHYSICS_SOLVER_ITERATIONS = 20
-#: Braking: Bullet has no rolling resistance, so with the description's damping, cylinders on
-#: their side and spheres rolled on (one off the table) and convex hulls rocked, at frame 150
-#: (9 of 20 default scenes moved >= 1 mm in the last 10 frames). From BRAKE_AFTER_S seconds
-#: (simulated) into the settle -- once the drops have landed (a 1 m drop takes 0.45 s) and
-#: before a roll gets far -- the dynamic bodies' damping is raised to these (fractions of
-#: velocity lost per second), which stops the rolling while objects still settle under gravity
-#: (measured: 20 default scenes, 150 frames: max rest motion 0.14 mm, none off the table).
-BRAKE_AFTER_S = 1.0
-BRAKE_LINEAR_DAMPING = 0.8
-BRAKE_ANGULAR_DAMPING = 0.99
 
 
 @dataclass
@@ -54,6 +42,8 @@ class SceneHandles:
     rest_displacement_m: list = field(default_factory=list)
     #: per object: max rotation (deg) over the same window.
     rest_rotation_deg: list = field(default_factory=list)
+    #: frames the settle simulated (settle_frames, or more until at rest; 0 without physics).
+    settle_frames_run: int = 0
 
 
 # ----------------------------------------------------------------------------------- meshes
@@ -508,47 +498,75 @@ def _add_rigid_body(obj, kind: str, shape: str, physics: dict) -> None:
 _COLLISION = {"cube": "BOX", "uv_sphere": "SPHERE"}  # everything else: convex hull
 
 
+def _physics(physics: dict, key: str):
+    """A settle parameter from the description (older descriptions lack some: the defaults)."""
+    return physics.get(key, getattr(_physics_defaults, key.upper(), None))
+
+
+def _corners(obj) -> np.ndarray:
+    """(8, 3) world positions of the object's bounding-box corners, metres."""
+    m = np.array(obj.matrix_world)
+    local = np.array([tuple(c) for c in obj.bound_box], dtype=float)
+    return local @ m[:3, :3].T + m[:3, 3]
+
+
 def settle(handles: SceneHandles, description: dict) -> None:
-    """Drop the dynamic objects onto the passive table, run ``physics.settle_frames`` frames
-    (raised damping from BRAKE_AFTER_S on), keep the final transforms (rigid bodies
-    removed) and record the rest motion."""
+    """Drop the dynamic objects onto the passive table and simulate ``physics.settle_frames``
+    frames (raised damping from ``brake_after_s`` on), then on until no bounding-box corner of
+    any object moved more than ``rest_tolerance_m`` over the last REST_WINDOW_FRAMES frames, at
+    most ``max_settle_frames``; keep the final transforms (rigid bodies removed) and record the
+    rest motion and the frames simulated."""
     physics = description["physics"]
     scene = handles.scene
     dynamic = [o["dynamic"] for o in description["objects"]]
     handles.rest_displacement_m = [0.0] * len(dynamic)
     handles.rest_rotation_deg = [0.0] * len(dynamic)
+    handles.settle_frames_run = 0
     if not physics or not any(dynamic):
         return
     frames = int(physics["settle_frames"])
+    max_frames = max(frames, int(_physics(physics, "max_settle_frames") or frames))
+    tolerance = float(_physics(physics, "rest_tolerance_m"))
     with bpy.context.temp_override(scene=scene):
         bpy.ops.rigidbody.world_add()
     world = scene.rigidbody_world
     world.point_cache.frame_start = 1
-    world.point_cache.frame_end = frames + 1
-    world.substeps_per_frame = PHYSICS_SUBSTEPS
-    world.solver_iterations = PHYSICS_SOLVER_ITERATIONS
-    scene.frame_start, scene.frame_end = 1, frames + 1
+    world.point_cache.frame_end = max_frames + 1
+    world.substeps_per_frame = int(_physics(physics, "substeps"))
+    world.solver_iterations = int(_physics(physics, "solver_iterations"))
+    scene.frame_start, scene.frame_end = 1, max_frames + 1
     scene.render.fps = int(physics.get("fps", 24))
     _add_rigid_body(handles.table, "PASSIVE", "BOX", physics)
     for obj, o, dyn in zip(handles.objects, description["objects"], dynamic):
         _add_rigid_body(obj, "ACTIVE" if dyn else "PASSIVE", _COLLISION.get(o["shape"], "CONVEX_HULL"), physics)
-    window = []
-    brake_at = 1 + max(1, round(BRAKE_AFTER_S * scene.render.fps))
-    for f in range(1, frames + 2):
+    brake_at = 1 + max(1, round(float(_physics(physics, "brake_after_s")) * scene.render.fps))
+    brake_linear = float(_physics(physics, "brake_linear_damping"))
+    brake_angular = float(_physics(physics, "brake_angular_damping"))
+    window: list = []  # per frame: (matrices, corners) of every object, the last W + 1 frames
+    for f in range(1, max_frames + 2):
         if f == brake_at:  # the setters reach the live Bullet bodies
             for obj, dyn in zip(handles.objects, dynamic):
                 if dyn:
-                    obj.rigid_body.linear_damping = max(obj.rigid_body.linear_damping, BRAKE_LINEAR_DAMPING)
-                    obj.rigid_body.angular_damping = max(obj.rigid_body.angular_damping, BRAKE_ANGULAR_DAMPING)
+                    obj.rigid_body.linear_damping = max(obj.rigid_body.linear_damping, brake_linear)
+                    obj.rigid_body.angular_damping = max(obj.rigid_body.angular_damping, brake_angular)
         scene.frame_set(f)
-        if f > frames + 1 - (REST_WINDOW_FRAMES + 1):
-            dg = bpy.context.evaluated_depsgraph_get()
-            window.append([np.array(o.evaluated_get(dg).matrix_world) for o in handles.objects])
-    final = window[-1]
+        if f <= frames + 1 - (REST_WINDOW_FRAMES + 1):
+            continue
+        dg = bpy.context.evaluated_depsgraph_get()
+        evaluated = [o.evaluated_get(dg) for o in handles.objects]
+        window.append(([np.array(o.matrix_world) for o in evaluated], [_corners(o) for o in evaluated]))
+        window = window[-(REST_WINDOW_FRAMES + 1):]
+        if f >= frames + 1:
+            corner_motion = max(float(np.linalg.norm(c[i] - window[-1][1][i], axis=1).max())
+                                for _, c in window for i in range(len(evaluated)))
+            if corner_motion <= tolerance:
+                break
+    handles.settle_frames_run = f - 1
+    final = window[-1][0]
     for i in range(len(handles.objects)):
-        pos = np.array([m[i][:3, 3] for m in window])
+        pos = np.array([m[i][:3, 3] for m, _ in window])
         handles.rest_displacement_m[i] = float(np.linalg.norm(pos - pos[-1], axis=1).max())
-        rots = [Matrix(m[i][:3, :3].tolist()).to_quaternion() for m in window]
+        rots = [Matrix(m[i][:3, :3].tolist()).to_quaternion() for m, _ in window]
         handles.rest_rotation_deg[i] = float(max(math.degrees(q.rotation_difference(rots[-1]).angle) for q in rots))
     with bpy.context.temp_override(scene=scene):
         bpy.ops.rigidbody.world_remove()

@@ -14,7 +14,8 @@ Files written (conventions: :mod:`specdepth`):
   every pair with two different non-zero instance ids.
 - ``camera.json``: intrinsics {width, height, fx, fy, cx, cy} and ``world_to_camera`` (4x4,
   OpenCV axes).
-- ``scene.json``: the description plus ``settled`` (each object's final pose and rest motion).
+- ``scene.json``: the description plus ``settled`` (each object's final pose and rest motion)
+  and ``settle_frames_simulated`` (the physics frames run until the objects were at rest).
 
 Depth and object index in Cycles come from each pixel's first camera sample, which the pixel
 filter jitters (by default up to 1.5 px): they are exact for *a* point in the pixel's footprint.
@@ -228,7 +229,8 @@ def render_sample(description: dict, out_dir: str | Path) -> Path:
         write_color(tmp / "mask.png", ids)
         write_boundaries_png(tmp / "boundary.png", boundaries(depth, ids).astype(np.float32))
         (tmp / "camera.json").write_text(json.dumps(camera_json(cam), indent=2) + "\n")
-        scene = dict(description) | {"settled": object_poses(handles)}
+        scene = dict(description) | {"settled": object_poses(handles),
+                                     "settle_frames_simulated": handles.settle_frames_run}
         (tmp / "scene.json").write_text(description_to_json(scene))
         assert depth.shape == (k["height"], k["width"])
         os.replace(tmp, out_dir)
