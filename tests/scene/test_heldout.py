@@ -109,7 +109,7 @@ def test_hdri_environment_renders(tmp_path):
     dark_env = renders["nosun"]["color"].astype(float)
     assert colour.mean() > 20  # rendered, not black
     assert colour.mean() > 1.5 * dark_env.mean()  # the sun lights the scene
-    sphere = s["mask"] == 1
+    sphere = s["mask"] > 0
     n_world = s["normals"] @ camera_rotation(cam).T
     facing = n_world @ sun
     lit, dark = sphere & (facing > 0.5), sphere & (facing < -0.3)

@@ -125,7 +125,13 @@ def test_material_mode_renders(tmp_path):
     pose = s["scene"]["settled"][0]
     assert pose["position"] == pytest.approx(d["objects"][0]["position"], abs=1e-6)  # static
     u, v, _ = project(d["camera"], np.array([pose["position"]]))[0]
-    assert s["mask"][int(round(v)), int(round(u))] == 1
+    assert s["mask"][int(round(v)), int(round(u))] == 255  # binary object mask
+    assert set(np.unique(s["mask"])) == {0, 255}
+    material = json.loads((tmp_path / "m" / "material.json").read_text())
+    m = d["objects"][0]["material"]
+    assert material == {"base_color": pytest.approx(m["base_color"]), "metallic": pytest.approx(m["metallic"]),
+                        "roughness": pytest.approx(m["roughness"])}
+    assert all(0 <= x <= 1 for x in [*material["base_color"], material["metallic"], material["roughness"]])
 
 
 def test_build_every_texture_and_environment():
@@ -153,7 +159,7 @@ def test_principal_point_shift(tmp_path):
         d = sample_material_scene(3, 0, SamplingSettings(camera=Intrinsics(64, 64, f, f, cx, cy),
                                                          render_samples=1, denoise=False))
         mask = read_sample(render_sample(d, tmp_path / f"{cx}_{cy}"))["mask"]
-        vs, us = np.nonzero(mask == 1)
+        vs, us = np.nonzero(mask == 255)  # material mode: binary mask
         u, v, _ = project(d["camera"], np.array([d["objects"][0]["position"]]))[0]
         offsets.append((us.mean() - u, vs.mean() - v))
     assert np.allclose(offsets[0], offsets[1], atol=0.3), offsets  # measured: equal to 0.01 px
@@ -161,7 +167,7 @@ def test_principal_point_shift(tmp_path):
 
 @pytest.mark.parametrize("index", [6, 14])
 def test_rolling_objects_stop_on_the_table(index):
-    """Default-settings scenes where, before braking (build.BRAKE_*), a cylinder lying on its
+    """Default-settings scenes where, before braking (sampling.BRAKE_*), a cylinder lying on its
     side rolled off the table (and fell 4-9 m) and others still rolled 3-23 mm in the last 10
     frames. Measured now: max rest motion 0.1 mm (20 default scenes)."""
     d = sample_tabletop(0, index, SamplingSettings())

@@ -10,10 +10,10 @@ import argparse
 import sys
 
 from specdepth import __version__
-from specdepth.cli import complete, demo, generate, show
+from specdepth.cli import complete, demo, generate, sensor, show
 from specdepth.errors import InputError
 
-COMMANDS = (complete, demo, generate, show)
+COMMANDS = (complete, demo, generate, sensor, show)
 
 
 def build_parser() -> argparse.ArgumentParser:

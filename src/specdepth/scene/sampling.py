@@ -222,7 +222,9 @@ def _camera(settings: SamplingSettings, position, look_at) -> dict:
 def _render(settings: SamplingSettings) -> dict:
     return {"engine": "CYCLES", "samples": settings.render_samples, "denoise": settings.denoise,
             "importance_map_resolution": 256,  # DESIGN: "Automatic" cost 2.3 s per render
-            "passes": ["color", "normal", "depth", "object_index"]}
+            "passes": ["color", "normal", "depth", "object_index"],
+            # what specdepth.sensor adds (raw_depth.png): None or {"level", "keep_ir"}
+            "sensor": {"level": settings.sensor, "keep_ir": settings.keep_ir} if settings.sensor else None}
 
 
 def _header(seed: int, index: int, mode: str, settings: SamplingSettings) -> dict:

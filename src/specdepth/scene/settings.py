@@ -9,6 +9,10 @@ from specdepth.errors import InputError
 from specdepth.scene import catalog, presets
 
 
+#: Levels of the D435 simulation a dataset can carry (None: ground truth only).
+SENSOR_LEVELS = (None, "rules", "stereo")
+
+
 @dataclass(frozen=True)
 class SamplingSettings:
     """Ranges are (low, high); distances and sizes in metres, angles in degrees.
@@ -37,6 +41,10 @@ class SamplingSettings:
     render_samples: int = 16
     denoise: bool = True
     settle_frames: int = 150  # DESIGN: objects still rolled at frame 120
+    #: simulated D435 raw depth beside the truth (tabletop mode): None, "rules" or "stereo"
+    #: (:mod:`specdepth.sensor`); ``keep_ir`` keeps the stereo level's IR pair.
+    sensor: str | None = None
+    keep_ir: bool = False
 
     def __post_init__(self) -> None:
         if self.split not in catalog.SPLITS:
@@ -59,6 +67,10 @@ class SamplingSettings:
         for name in ("hdri_probability", "point_light_probability"):
             if not 0 <= getattr(self, name) <= 1:
                 raise InputError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.sensor not in SENSOR_LEVELS:
+            raise InputError(f"sensor must be one of {', '.join(map(str, SENSOR_LEVELS))}, got {self.sensor!r}")
+        if self.keep_ir and self.sensor != "stereo":
+            raise InputError("keep_ir needs sensor 'stereo' (only the stereo level renders IR images)")
         if self.render_samples < 1 or self.settle_frames < 1:
             raise InputError("render_samples and settle_frames must be >= 1")
         # Tuples, so that settings hash and compare by value.

@@ -16,6 +16,13 @@ Files written (conventions: :mod:`specdepth`):
   OpenCV axes).
 - ``scene.json``: the description plus ``settled`` (each object's final pose and rest motion)
   and ``settle_frames_simulated`` (the physics frames run until the objects were at rest).
+- material mode only: ``material.json`` {"base_color": [r, g, b], "metallic", "roughness"}
+  (linear, in [0, 1]: the object's Principled BSDF inputs) and ``mask.png`` binary (255 = the
+  object) instead of ids.
+- with ``render.sensor`` (:mod:`specdepth.sensor`): ``raw_depth.png``, the D435's simulated raw
+  depth aligned to the colour camera (uint16, 1 unit = 1 mm, 0 = no depth), by rules or by
+  stereo matching of the rendered IR pair; ``ir_left.png`` / ``ir_right.png`` (uint8) with
+  ``keep_ir``.
 
 Depth and object index in Cycles come from each pixel's first camera sample, which the pixel
 filter jitters (by default up to 1.5 px): they are exact for *a* point in the pixel's footprint.
@@ -39,6 +46,7 @@ from specdepth.io.color import write_color
 from specdepth.io.depth import write_depth_exr
 from specdepth.io.exr import read_exr
 from specdepth.io.normals import write_normals_exr
+from specdepth.jsonfile import write_json
 from specdepth.scene.blender.build import build_scene, object_poses
 from specdepth.scene.description import camera_rotation, description_to_json
 
@@ -196,6 +204,60 @@ def render_passes(description: dict, work_dir: Path):
     return handles, {"rgb": rgb, "z": z, "normal_world": normal_world, "index": idx}
 
 
+def simulate_sensor(handles, description: dict, sample: dict, folder: Path, level: str, keep_ir: bool = False) -> None:
+    """Write the D435 simulation of a rendered sample into ``folder``
+    (:mod:`specdepth.sensor.outputs`): level "rules" from the passes in ``sample``
+    (:func:`~specdepth.sensor.rules.simulate_rules`), "stereo" from the IR pair of the built
+    scene ``handles`` (:func:`~specdepth.scene.blender.ir.render_ir_pair`, matched by
+    :func:`~specdepth.sensor.stereo.stereo_raw_depth`)."""
+    from specdepth.camera.intrinsics import intrinsics_from_dict
+    from specdepth.scene.blender.ir import render_ir_pair
+    from specdepth.sensor import D435Rig
+    from specdepth.sensor.outputs import write_sensor_outputs
+    from specdepth.sensor.rules import RulesParams, simulate_rules
+    from specdepth.sensor.stereo import SGBMParams, stereo_raw_depth
+
+    rig = D435Rig()
+    if level == "rules":
+        params = RulesParams()
+        write_sensor_outputs(folder, simulate_rules(sample, rig, params), level, rig, params)
+    elif level == "stereo":
+        cam = description["camera"]
+        params = SGBMParams()
+        left, right = render_ir_pair(handles, description, rig)
+        raw = stereo_raw_depth(left, right, intrinsics_from_dict(cam["intrinsics"]), cam.get("preset"), rig, params)
+        write_sensor_outputs(folder, raw, level, rig, params, (left, right) if keep_ir else None)
+    else:
+        raise ValueError(f"sensor level must be 'rules' or 'stereo', got {level!r}")
+
+
+def rebuild_settled(scene_json: dict):
+    """Rebuild a rendered sample's scene (its ``scene.json``: description + ``settled``) with
+    the objects at their settled poses, without running the physics again. Returns handles."""
+    description = {k: v for k, v in scene_json.items() if k not in ("settled", "settle_frames_simulated")}
+    handles = build_scene(description, simulate=False)
+    poses = {p["pass_index"]: p for p in scene_json.get("settled", [])}
+    for obj in handles.objects:
+        pose = poses.get(int(obj.pass_index))
+        if pose is not None:
+            obj.location = pose["position"]
+            obj.rotation_mode = "QUATERNION"
+            obj.rotation_quaternion = pose["rotation_quat_wxyz"]
+    bpy.context.view_layer.update()
+    return description, handles
+
+
+def resimulate_stereo(folder: str | Path, keep_ir: bool = False) -> None:
+    """(Re)write the stereo level's outputs of an existing sample folder: rebuild its settled
+    scene in Blender, render the IR pair, match. Files are replaced atomically."""
+    from specdepth.scene.sample import read_sample
+
+    folder = Path(folder)
+    sample = read_sample(folder)
+    description, handles = rebuild_settled(sample["scene"])
+    simulate_sensor(handles, description, sample, folder, "stereo", keep_ir)
+
+
 def render_sample(description: dict, out_dir: str | Path) -> Path:
     """Render ``description`` into the folder ``out_dir`` (which must not exist yet); the
     folder appears complete or not at all. Returns the folder."""
@@ -223,15 +285,26 @@ def render_sample(description: dict, out_dir: str | Path) -> Path:
         normals = np.where(surface[..., None], n, bg)
         normals = (np.round(normals / NORMAL_STEP) * NORMAL_STEP).astype(np.float32)
         ids = np.where(has, np.round(p["index"]), 0).astype(np.uint8)
-        write_color(tmp / "color.png", _srgb8(p["rgb"]))
+        color = _srgb8(p["rgb"])
+        write_color(tmp / "color.png", color)
         write_depth_exr(tmp / "depth.exr", depth)
         write_normals_exr(tmp / "normals.exr", normals)
-        write_color(tmp / "mask.png", ids)
+        material_mode = description["mode"] == "material"
+        write_color(tmp / "mask.png", np.where(ids > 0, 255, 0).astype(np.uint8) if material_mode else ids)
         write_boundaries_png(tmp / "boundary.png", boundaries(depth, ids).astype(np.float32))
         (tmp / "camera.json").write_text(json.dumps(camera_json(cam), indent=2) + "\n")
         scene = dict(description) | {"settled": object_poses(handles),
                                      "settle_frames_simulated": handles.settle_frames_run}
         (tmp / "scene.json").write_text(description_to_json(scene))
+        if material_mode:
+            m = description["objects"][0]["material"]
+            write_json(tmp / "material.json", {"base_color": [float(c) for c in m["base_color"]],
+                                               "metallic": float(m["metallic"]), "roughness": float(m["roughness"])})
+        sensor = description["render"].get("sensor")
+        if sensor:
+            sample = {"color": color, "depth": depth, "normals": normals, "mask": ids,
+                      "camera": camera_json(cam), "scene": scene}
+            simulate_sensor(handles, description, sample, tmp, sensor["level"], bool(sensor.get("keep_ir")))
         assert depth.shape == (k["height"], k["width"])
         os.replace(tmp, out_dir)
     except BaseException:
