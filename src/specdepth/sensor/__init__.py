@@ -5,6 +5,8 @@ renders the D435's two IR views under its dot projector and runs a stereo matche
 """
 
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
+from specdepth.sensor.rules import RulesParams, simulate_rules, simulate_rules_layers, write_raw_depth
 from specdepth.sensor.warp import visible_from, warp_depth
 
-__all__ = ["D435Rig", "ir_intrinsics", "visible_from", "warp_depth"]
+__all__ = ["D435Rig", "RulesParams", "ir_intrinsics", "simulate_rules", "simulate_rules_layers", "visible_from",
+           "warp_depth", "write_raw_depth"]

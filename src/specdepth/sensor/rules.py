@@ -1,0 +1,646 @@
+"""The rule level of the D435 sensor model: raw depth from a rendered sample's ground truth.
+
+Fast and Blender-free: every effect is a rule applied to the rendered passes (depth, normals,
+instance mask, colour) and the scene description (materials, the table plane), in the order
+the camera causes them (thesis III.1 lists what a D435 gets wrong on shiny close objects):
+
+1. IR geometry: the left IR imager (the depth camera), the right imager and the projector sit
+   at the rig's offsets from the colour camera (:class:`~specdepth.sensor.d435.D435Rig`); the
+   IR imagers' intrinsics come from :func:`~specdepth.sensor.d435.ir_intrinsics`. Disparity
+   d = fx_ir · B / Z.
+2. Range: nothing closer than ``rig.min_range_m`` (disparity beyond the 126 searched) or
+   farther than ``rig.max_range_m``.
+3. Left-right occlusion and projector shadow (:func:`~specdepth.sensor.warp.visible_from`): a
+   point the left or the right imager cannot see gives no depth (the second also gives the
+   D435's invalid band along the left edge); a point the projector does not light has no dot
+   texture and is lost with a high probability (ambient IR sometimes still gives texture).
+4. Grazing angles: dropout whose probability rises with the angle between normal and view ray.
+5. Silhouettes: holes in a band of a few pixels along depth edges, randomly thinned, and
+   foreground / background mixing (block matching fattens the foreground by about half its
+   window; a little of the foreground's rim takes the background's depth).
+6. Specular surfaces (thesis III.1 failures 1-2): a mirror-like surface shows the virtual image
+   of what it reflects. The view ray is reflected about the normal and intersected with the
+   table plane; where it hits the table the raw depth is the virtual point's,
+   Z · (|P| + |Q - P|) / |P| (too far: the thesis's shiny box taking the table's depth); where
+   it misses, there is no depth. Glossy surfaces lose their highlights and are noisier.
+7. Noise: subpixel disparity noise (σZ = Z² σd / (f B)), correlated over about the matcher's
+   window and larger on curved shiny surfaces (failure 4); disparity on the ASIC's subpixel
+   grid, depth on the 1 mm grid of the raw stream.
+8. Speckle removal: small isolated islands of disparity are removed.
+
+Random decisions are made per blob, not per pixel (real holes are blobs): each effect thresholds
+its own smooth Gaussian random field at the pixel's probability (a pixel drops where
+Φ(field) < p), so a constant probability p removes a fraction p of the pixels, in patches about
+the field's correlation length wide. Lengths called ``*_px`` are IR pixels (the matcher's own);
+on the D435 colour presets one IR pixel is 615 / 427 ≈ 1.44 colour pixels.
+
+Everything happens in the colour camera's pixel grid, and the result is the raw depth aligned to
+colour: float32 (H, W) planar metres, 0 = no depth, on the ``rig.depth_unit_m`` grid (what the
+camera writes as ``raw_depth.png``, uint16 millimetres; :func:`write_raw_depth`).
+
+The left invalid band: a point must be seen by the right imager, 64.3 mm right of the colour
+camera. With a custom camera the IR imagers copy the colour camera, so the band is
+fx · 64.3 mm / Z colour pixels wide (the disparity plus the left imager's own 14.3 mm). With a
+D435 colour preset the IR imagers see 89 deg against colour's 69, and the band lies outside the
+colour image beyond ~0.2 m, as with a real D435's depth aligned to colour.
+
+Approximations: the reflected ray sees only the table plane (other objects, and the object
+itself, are not in the reflection), and a reflection that misses the table gives no depth (a
+real room would sometimes give a far, wrong depth); dot texture, IR albedo and ambient light
+are not modelled (dark or IR-absorbing surfaces are not harder than bright ones); the colour
+image stands in for the IR image when finding highlights; occlusion is tested against the
+surfaces the colour camera sees. Cost: ~0.12-0.15 s a frame at 848x480 on one core of this
+machine (numba kernels, ``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numba as nb
+import numpy as np
+from scipy.special import ndtri
+
+from specdepth.colorspace import srgb_to_linear
+from specdepth.camera.intrinsics import intrinsics_from_dict
+from specdepth.io.depth import write_depth_png
+from specdepth.sensor.d435 import D435Rig, ir_intrinsics
+from specdepth.sensor.warp import visible_from
+
+#: Third element of the seed sequence (scene seed, scene index, STREAM): keeps the sensor's
+#: random numbers apart from every other stream drawn from the same (seed, index).
+RULES_STREAM = 0xD435_0001
+
+#: sRGB code value (0..255) -> linear intensity.
+_SRGB_TO_LINEAR = srgb_to_linear(np.arange(256) / 255.0).astype(np.float64)
+#: Material of a surface the scene does not describe (a synthetic sample): matte.
+_MATTE = {"metallic": 0.0, "roughness": 1.0}
+
+
+@dataclass(frozen=True)
+class RulesParams:
+    """Every knob of :func:`simulate_rules`. Lengths ``*_px`` are IR-imager pixels (the
+    matcher's own; converted to colour pixels with fx_colour / fx_ir), ``*_m`` metres,
+    ``*_deg`` degrees; probabilities in [0, 1]. ``*_blob_px`` is the correlation length
+    (Gaussian sigma) of the random field that an effect's decisions threshold: its holes come
+    in patches about that wide. The defaults reproduce thesis III.1 and DESIGN.md's active-
+    stereo facts: a matte table at 0.5 m is ~100 % filled with ~1 mm median error, mirror-like
+    objects lose most of their pixels or take the table's depth, holes line the silhouettes."""
+
+    # -- 3. occlusion and shadow -------------------------------------------------------------
+    #: Probability that a point the projector does not light (its shadow) gives no depth: it
+    #: has no dot texture, but ambient IR and the surface's own texture sometimes still let the
+    #: matcher work, so not 1.
+    shadow_dropout_prob: float = 0.9
+    #: Correlation length of the shadow decisions (shadows lose whole patches).
+    shadow_blob_px: float = 2.0
+    #: Tolerance of the visibility tests (:func:`~specdepth.sensor.warp.visible_from`): a point
+    #: counts as hidden when it lies behind the surface a viewer sees by more than
+    #: ``visibility_rel_tol`` · z + ``visibility_abs_tol_m``. 1 % + 2 mm keeps a grazing table
+    #: from hiding itself through resampling and still finds a 1 cm step.
+    visibility_rel_tol: float = 0.01
+    visibility_abs_tol_m: float = 0.002
+
+    # -- 4. grazing angles -------------------------------------------------------------------
+    #: Angle between the surface normal and the ray to the left imager at which dropout starts:
+    #: beyond ~70 deg the dots stretch into streaks and little IR comes back.
+    grazing_start_deg: float = 70.0
+    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between); at 85 deg
+    #: a D435 measures almost nothing.
+    grazing_full_deg: float = 85.0
+    grazing_max_prob: float = 1.0
+    #: Correlation length of the grazing decisions.
+    grazing_blob_px: float = 1.5
+
+    # -- 5. silhouettes ----------------------------------------------------------------------
+    #: 4-neighbours whose disparities differ by more than this are a depth edge (a matching
+    #: window cannot fit both surfaces); a surface beside no depth is one too. 1 px: a slope
+    #: of less than one disparity per pixel (a table, a tilted face) is no edge.
+    edge_disparity_jump_px: float = 1.0
+    #: Width of the hole band on either side of an edge: holes with probability
+    #: ``edge_hole_prob`` up to this distance, falling linearly to 0 at twice it (the left-right
+    #: check and the texture threshold reject windows that straddle the edge: the black
+    #: outlines of thesis Figure 29).
+    edge_hole_band_px: float = 1.5
+    edge_hole_prob: float = 0.4
+    #: Correlation length of the edge holes (short: the outline is ragged, "randomly thinned").
+    edge_hole_blob_px: float = 0.8
+    #: Edge fattening: a pixel behind the foreground (by more than an edge's disparity jump)
+    #: within ``fatten_px`` of it takes the foreground's depth with probability
+    #: ``fatten_prob`` — block matching fattens the foreground by about half its window.
+    fatten_px: float = 1.5
+    fatten_prob: float = 0.6
+    #: The opposite, rarer mix: a foreground pixel within ``thin_px`` of the background takes
+    #: the background's depth (the camera "confuses the object's depth with the background
+    #: near borders", thesis III.1 failure 3).
+    thin_px: float = 1.0
+    thin_prob: float = 0.15
+    #: Correlation length of the fattening / thinning decisions.
+    mix_blob_px: float = 0.8
+
+    # -- 6. specular surfaces ----------------------------------------------------------------
+    #: Mirror strength = smoothstep(metallic; ``mirror_metallic``) · (1 - smoothstep(roughness;
+    #: ``mirror_roughness``)), in [0, 1]: 1 for the sampler's "mirror" finish (metallic
+    #: >= 0.85, roughness <= 0.08), 0 for dielectrics and for metals rougher than 0.3 (their
+    #: reflection is too blurred to carry the dots), smooth in between.
+    mirror_metallic: tuple[float, float] = (0.5, 0.9)
+    mirror_roughness: tuple[float, float] = (0.08, 0.3)
+    #: Probability, at full mirror strength, that a pixel shows the reflection — the virtual
+    #: image's depth where the reflected ray meets the table, no depth where it misses —
+    #: rather than its own surface (scratches, dust and a little roughness still give some
+    #: texture of its own). Multiplied by the strength.
+    mirror_follow_prob: float = 0.8
+    #: Correlation length of the mirror decisions (wrong depth comes in large patches).
+    mirror_blob_px: float = 3.0
+    #: Glossiness = 1 - smoothstep(roughness; ``gloss_roughness``), whatever the metallic:
+    #: how strongly the highlight and noise rules apply (1 below roughness 0.1, 0 above 0.45).
+    gloss_roughness: tuple[float, float] = (0.1, 0.45)
+    #: A highlight is a glossy pixel whose colour is near saturation: sRGB luminance above
+    #: this. There the IR image saturates too, and the matcher finds nothing.
+    highlight_luminance: float = 0.9
+    #: Auto-exposure, linear luminance: where the surfaces' median exceeds it, the image is
+    #: scaled down to it before the highlight test (a camera exposes a bright scene shorter),
+    #: so a blown-out render (a white table under the sun) is not one big highlight. The image
+    #: is never scaled up.
+    exposure_target_linear: float = 0.5
+    #: Highlights are grown by this much (the saturated IR blob is wider than the visible one).
+    highlight_grow_px: float = 1.0
+    #: Probability that a highlight pixel of full glossiness gives no depth (times the gloss).
+    highlight_dropout_prob: float = 0.85
+    #: Correlation length of the highlight decisions.
+    highlight_blob_px: float = 1.5
+
+    # -- 7. noise ----------------------------------------------------------------------------
+    #: Disparity noise (pixels RMS) = rig.subpixel_rms_px · (1 + gloss · (glossy_noise_gain
+    #: + curved_noise_gain · min(curvature / curvature_ref_rad_per_px, 1))), curvature being
+    #: the change of the normal per IR pixel: the noise is "particularly visible on the
+    #: curvature of specular objects" (thesis III.1 failure 4). A shiny sphere 5 cm across at
+    #: 0.4 m (0.04 rad/px at 424x240) gets ~3x the matte noise.
+    glossy_noise_gain: float = 0.5
+    curved_noise_gain: float = 2.0
+    curvature_ref_rad_per_px: float = 0.05
+    #: Share of the noise variance correlated over ``noise_correlation_px`` (the matching
+    #: window averages neighbouring errors); the rest is white. The total RMS is unchanged.
+    noise_correlated_fraction: float = 0.5
+    noise_correlation_px: float = 1.0
+    #: Subpixel grid of the reported disparity, pixels: we take the D4 ASIC's 5 fractional bits
+    #: (librealsense's disparity format, 32 · f · B / Z); 0 switches the grid off.
+    disparity_step_px: float = 1.0 / 32.0
+
+    # -- 8. speckle removal ------------------------------------------------------------------
+    #: Connected regions of disparity (4-neighbours differing by at most
+    #: ``speckle_max_diff_px``) smaller than this many IR pixels are removed
+    #: (cv2.filterSpeckles), as the D435's own filtering leaves no tiny islands in holes.
+    speckle_max_area_px: float = 40.0
+    speckle_max_diff_px: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if name.endswith("_prob") and not 0.0 <= value <= 1.0:
+                raise ValueError(f"RulesParams.{name} must be in [0, 1], got {value}")
+            if (name.endswith("_px") or name.endswith("_m")) and not value >= 0.0:
+                raise ValueError(f"RulesParams.{name} must be >= 0, got {value}")
+            if isinstance(value, tuple) and not value[0] < value[1]:
+                raise ValueError(f"RulesParams.{name} must be (low, high) with low < high, got {value}")
+        if not 0.0 <= self.grazing_start_deg < self.grazing_full_deg <= 90.0:
+            raise ValueError("RulesParams: need 0 <= grazing_start_deg < grazing_full_deg <= 90")
+        if not 0.0 <= self.noise_correlated_fraction <= 1.0:
+            raise ValueError("RulesParams.noise_correlated_fraction must be in [0, 1]")
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+
+_NB = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+
+
+def _smoothstep(x, lo: float, hi: float):
+    t = np.clip((np.asarray(x, dtype=np.float32) - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def mirror_strength(metallic, roughness, params: RulesParams = RulesParams()):
+    """How mirror-like a material is, in [0, 1]: smoothstep(metallic; params.mirror_metallic)
+    · (1 - smoothstep(roughness; params.mirror_roughness))."""
+    return _smoothstep(metallic, *params.mirror_metallic) * (1.0 - _smoothstep(roughness, *params.mirror_roughness))
+
+
+def glossiness(roughness, params: RulesParams = RulesParams()):
+    """How glossy a material is, in [0, 1]: 1 - smoothstep(roughness; params.gloss_roughness)."""
+    return 1.0 - _smoothstep(roughness, *params.gloss_roughness)
+
+
+class _Fields:
+    """Unit-variance random fields with a Gaussian correlation of ``sigma`` IR pixels, one per
+    effect, drawn from one generator in a fixed order. A smooth field is blurred uniform noise
+    (over the ≥ 8 pixels a blur of sigma ≥ 0.8 px averages it is Gaussian to within a few
+    per cent, and uniform numbers cost a quarter of normal ones); a white one is normal."""
+
+    def __init__(self, rng: np.random.Generator, shape, colour_per_ir_px: float):
+        self.rng, self.shape, self.scale = rng, shape, colour_per_ir_px
+
+    def normal(self, sigma_ir_px: float) -> np.ndarray:
+        sigma = sigma_ir_px * self.scale
+        if sigma < 0.8:
+            return self.rng.standard_normal(self.shape, dtype=np.float32)
+        g = self.rng.random(self.shape, dtype=np.float32)
+        k = cv2.getGaussianKernel(2 * int(math.ceil(3.0 * sigma)) + 1, sigma, cv2.CV_32F)
+        g = cv2.sepFilter2D(g, cv2.CV_32F, k, k, delta=-0.5, borderType=cv2.BORDER_REFLECT)
+        # the kernel sums to 1, so delta removes the mean 0.5; a uniform's variance is 1/12
+        g *= np.float32(math.sqrt(12.0) / np.sum(k.astype(np.float64) ** 2))
+        return g
+
+
+def _draw(field: np.ndarray, p, where: np.ndarray) -> np.ndarray:
+    """bool (H, W): pixels in ``where`` whose field lies below its p-quantile (Φ(field) < p).
+    ``p`` is a number or a (H, W) map."""
+    out = np.zeros(field.shape, dtype=bool)
+    idx = np.flatnonzero(where)
+    if idx.size:
+        pv = np.asarray(p, dtype=np.float64)
+        thr = ndtri(np.clip(pv.ravel()[idx], 0.0, 1.0)) if pv.ndim else ndtri(min(max(float(pv), 0.0), 1.0))
+        out.ravel()[idx] = field.ravel()[idx] < thr
+    return out
+
+
+@nb.njit(**_NB)
+def _prepare(depth, normals, fx, fy, cx, cy, ox, oy, oz, fb, cos_start, cos_full, p_max):
+    """(disparity px, grazing-dropout probability) per pixel; 0 where there is no surface. The
+    angle is between the normal and the ray to the left imager at (ox, oy, oz)."""
+    h, w = depth.shape
+    disp = np.zeros((h, w), np.float32)
+    prob = np.zeros((h, w), np.float32)
+    for v in range(h):
+        for u in range(w):
+            z = depth[v, u]
+            if z <= 0.0:
+                continue
+            disp[v, u] = fb / z
+            tx = ox - (u - cx) / fx * z
+            ty = oy - (v - cy) / fy * z
+            tz = oz - z
+            c = (normals[v, u, 0] * tx + normals[v, u, 1] * ty + normals[v, u, 2] * tz) / np.sqrt(tx * tx + ty * ty + tz * tz)
+            # smoothstep in angle, from cos_start (start angle) down to cos_full
+            if c >= cos_start:
+                continue
+            a = np.arccos(min(max(c, -1.0), 1.0))
+            a0 = np.arccos(cos_start)
+            a1 = np.arccos(cos_full)
+            t = min((a - a0) / (a1 - a0), 1.0)
+            prob[v, u] = p_max * t * t * (3.0 - 2.0 * t)
+    return disp, prob
+
+
+@nb.njit(**_NB)
+def _edges(disp, jump):
+    """(fg, bg): pixels on the near / far side of a depth edge between 4-neighbours. A surface
+    pixel next to one without depth is a near side; the empty one is not marked."""
+    h, w = disp.shape
+    fg = np.zeros((h, w), np.bool_)
+    bg = np.zeros((h, w), np.bool_)
+    for v in range(h):
+        for u in range(w):
+            a = disp[v, u]
+            for k in range(2):
+                vv = v + k
+                uu = u + 1 - k
+                if vv >= h or uu >= w:
+                    continue
+                b = disp[vv, uu]
+                if a <= 0.0 and b <= 0.0:
+                    continue
+                if a <= 0.0:
+                    fg[vv, uu] = True
+                elif b <= 0.0:
+                    fg[v, u] = True
+                elif a - b > jump:
+                    fg[v, u] = True
+                    bg[vv, uu] = True
+                elif b - a > jump:
+                    fg[vv, uu] = True
+                    bg[v, u] = True
+    return fg, bg
+
+
+@nb.njit(**_NB)
+def _curvature(normals, ids, edge, gloss):
+    """Change of the normal per colour pixel (radians, central differences) where gloss > 0;
+    a difference across an edge or an instance change is left out."""
+    h, w = ids.shape
+    out = np.zeros((h, w), np.float32)
+    for v in range(h):
+        for u in range(w):
+            if gloss[v, u] <= 0.0 or edge[v, u]:
+                continue
+            acc = 0.0
+            if 0 < u < w - 1 and ids[v, u - 1] == ids[v, u + 1] and not edge[v, u - 1] and not edge[v, u + 1]:
+                s = 0.0
+                for c in range(3):
+                    d = normals[v, u + 1, c] - normals[v, u - 1, c]
+                    s += d * d
+                acc += 0.25 * s
+            if 0 < v < h - 1 and ids[v - 1, u] == ids[v + 1, u] and not edge[v - 1, u] and not edge[v + 1, u]:
+                s = 0.0
+                for c in range(3):
+                    d = normals[v + 1, u, c] - normals[v - 1, u, c]
+                    s += d * d
+                acc += 0.25 * s
+            out[v, u] = np.sqrt(acc)
+    return out
+
+
+@nb.njit(**_NB)
+def _measure(z, valid, sigma, white, corr, wa, wb, fb, step, d_max, unit, z_min, z_max, out, fixed, out_of_range):
+    """Disparity noise, the ASIC's subpixel grid, range limits and the depth unit. Writes depth
+    (metres) into ``out``, 16x fixed-point disparity into ``fixed`` (for speckle removal)."""
+    h, w = z.shape
+    for v in range(h):
+        for u in range(w):
+            out[v, u] = 0.0
+            fixed[v, u] = 0
+            if not valid[v, u]:
+                continue
+            d = fb / z[v, u] + sigma[v, u] * (wa * white[v, u] + wb * corr[v, u])
+            if step > 0.0:
+                d = np.floor(d / step + 0.5) * step
+            if d <= 0.0 or d > d_max:
+                out_of_range[v, u] = True
+                continue
+            zz = np.floor(fb / d / unit + 0.5) * unit
+            if zz < z_min or zz > z_max:
+                out_of_range[v, u] = True
+                continue
+            out[v, u] = zz
+            fixed[v, u] = min(int(np.floor(16.0 * d + 0.5)), 32767)
+
+
+def _distance(mask: np.ndarray) -> np.ndarray:
+    """Euclidean distance (pixels, float32) to the nearest True pixel; inf without any."""
+    if not mask.any():
+        return np.full(mask.shape, np.inf, np.float32)
+    return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+
+
+def _disc(radius_px: float) -> np.ndarray:
+    r = max(int(math.ceil(radius_px)), 1)
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def _material_tables(scene: dict | None):
+    """(metallic, roughness) per mask id, float32 (256,): id 0 is the table."""
+    metallic = np.full(256, _MATTE["metallic"], np.float32)
+    roughness = np.full(256, _MATTE["roughness"], np.float32)
+    if not scene:
+        return metallic, roughness
+    table = (scene.get("table") or {}).get("material")
+    if table:
+        metallic[0], roughness[0] = table["metallic"], table["roughness"]
+    for obj in scene.get("objects", ()):
+        i = int(obj["pass_index"])
+        if 0 < i < 256:
+            metallic[i], roughness[i] = obj["material"]["metallic"], obj["material"]["roughness"]
+    return metallic, roughness
+
+
+def _table_plane(sample: dict):
+    """(normal (3,), offset c, world_to_camera 4x4, table dict) of the table top n·X = c in
+    the colour camera frame, or None when the sample does not say where the table is."""
+    scene = sample.get("scene") or {}
+    cam = sample.get("camera") or {}
+    if "table" not in scene or "world_to_camera" not in cam:
+        return None
+    m = np.asarray(cam["world_to_camera"], dtype=np.float64)
+    r, t = m[:3, :3], m[:3, 3]
+    n = r[:, 2]  # world z in the camera frame
+    c = float(scene["table"]["z"]) + float(n @ t)
+    return n, c, m, scene["table"]
+
+
+def virtual_depth(z, rays, normals, plane) -> np.ndarray:
+    """Depth of the virtual image a mirror shows, 0 where the reflected ray misses the table.
+
+    ``z`` (N,) planar depth of the mirror points, ``rays`` (N, 3) their pixels' rays (z = 1),
+    ``normals`` (N, 3) (camera frame), ``plane`` from :func:`_table_plane`. The view ray is
+    reflected about the normal and meets the table top at Q; the virtual point lies on the
+    original ray at the length of the folded path, so its depth is Z · (|P| + |Q - P|) / |P|."""
+    n_p, c, m, tab = plane
+    p = rays * z[:, None]
+    dist = np.linalg.norm(p, axis=1)
+    view = p / dist[:, None]
+    nrm = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    refl = view - 2.0 * np.sum(view * nrm, axis=1, keepdims=True) * nrm
+    denom = refl @ n_p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (c - p @ n_p) / denom
+    hit = (denom < -1e-9) & (t > 1e-4)  # going down onto the top, in front of the point
+    t = np.where(hit, t, 0.0)
+    q = p + refl * t[:, None]
+    # inside the table's rectangle (world x, y turned by -rotation_deg about z)?
+    qw = (q - m[:3, 3]) @ m[:3, :3]  # R^T (q - t), row by row
+    a = math.radians(float(tab.get("rotation_deg", 0.0)))
+    lx = math.cos(a) * qw[:, 0] + math.sin(a) * qw[:, 1]
+    ly = -math.sin(a) * qw[:, 0] + math.cos(a) * qw[:, 1]
+    sx, sy = tab.get("size_m", (math.inf, math.inf))
+    hit &= (np.abs(lx) <= sx / 2.0) & (np.abs(ly) <= sy / 2.0)
+    return np.where(hit, z * (dist + t) / dist, 0.0)
+
+
+def _rng_for(sample: dict, seed) -> np.random.Generator:
+    if seed is not None:
+        return np.random.default_rng([int(seed), RULES_STREAM])
+    scene = sample.get("scene") or {}
+    if "seed" not in scene or "index" not in scene:
+        raise ValueError("simulate_rules: the sample has no scene seed and index; pass seed=")
+    return np.random.default_rng([int(scene["seed"]), int(scene["index"]), RULES_STREAM])
+
+
+# --------------------------------------------------------------------------------------------
+# the model
+
+
+def simulate_rules(sample: dict, rig: D435Rig = D435Rig(), params: RulesParams = RulesParams(),
+                   seed: int | None = None) -> np.ndarray:
+    """Raw D435 depth for a rendered sample, by rules (module docstring).
+
+    Args:
+        sample: :func:`specdepth.scene.sample.read_sample`'s dict. Needed: ``depth`` (float32
+            (H, W) metres, 0 = background), ``normals`` (float32 (H, W, 3), OpenCV camera frame,
+            towards the camera), ``camera`` (``intrinsics``; ``world_to_camera`` for the table
+            plane). Optional: ``mask`` (uint8 ids, 0 = table), ``color`` (uint8 RGB, for
+            highlights), ``scene`` (materials, table, camera preset; seed and index, which are
+            needed unless ``seed`` is given).
+        rig: the camera's geometry and matcher limits.
+        params: the rules' parameters.
+        seed: replaces the scene's (seed, index) as the source of randomness.
+
+    Returns:
+        float32 (H, W) planar depth in the colour camera frame, metres, 0 = no depth, on the
+        ``rig.depth_unit_m`` grid, never closer than ``rig.min_range_m(ir)``. The same sample
+        and seed give the same bytes; draws come from ``numpy.random.default_rng([scene seed,
+        scene index, RULES_STREAM])`` (or ``[seed, RULES_STREAM]``).
+    """
+    return simulate_rules_layers(sample, rig, params, seed)[0]
+
+
+def simulate_rules_layers(sample: dict, rig: D435Rig = D435Rig(), params: RulesParams = RulesParams(),
+                          seed: int | None = None) -> tuple[np.ndarray, dict]:
+    """:func:`simulate_rules` and what each rule did, for tests and viewers: a dict of bool
+    (H, W) maps — ``hidden_left``, ``hidden_right`` (seen by the left imager only), ``shadow``
+    (unlit) and ``shadow_loss``, ``grazing``, ``edge`` (either side of a depth edge),
+    ``edge_hole``, ``fattened``, ``thinned``, ``mirror`` (shows a virtual image),
+    ``mirror_miss`` (its reflection misses the table), ``highlight`` and ``highlight_loss``,
+    ``out_of_range``, ``speckle`` — float32 (H, W) ``edge_distance_px`` (IR pixels),
+    ``mirror_strength``, ``gloss``, ``noise_sigma_px``; and ``ir``, the IR intrinsics."""
+    depth = np.ascontiguousarray(sample["depth"], dtype=np.float32)
+    if depth.ndim != 2:
+        raise ValueError(f"sample depth must be (H, W), got {depth.shape}")
+    h, w = depth.shape
+    normals = np.ascontiguousarray(sample["normals"], dtype=np.float32)
+    if normals.shape != (h, w, 3):
+        raise ValueError(f"sample normals must be {(h, w, 3)}, got {normals.shape}")
+    mask = sample.get("mask")
+    mask = np.zeros((h, w), np.uint8) if mask is None else np.asarray(mask)
+    scene = sample.get("scene") or {}
+    color_k = intrinsics_from_dict(sample["camera"], "sample camera")
+    if color_k.shape != (h, w):
+        raise ValueError(f"camera intrinsics are {color_k.width}x{color_k.height}, depth is {w}x{h}")
+    ir = ir_intrinsics(color_k, (scene.get("camera") or {}).get("preset"))
+    s = color_k.fx / ir.fx  # colour pixels per IR pixel
+    fb = ir.fx * rig.baseline_m  # disparity x depth, px m
+    fields = _Fields(_rng_for(sample, seed), (h, w), s)
+    # Every field is drawn, in this order, whatever the scene holds: one effect's randomness
+    # does not shift when another effect has nothing to do.
+    f_shadow = fields.normal(params.shadow_blob_px)
+    f_grazing = fields.normal(params.grazing_blob_px)
+    f_hole = fields.normal(params.edge_hole_blob_px)
+    f_mix = fields.normal(params.mix_blob_px)
+    f_mirror = fields.normal(params.mirror_blob_px)
+    f_high = fields.normal(params.highlight_blob_px)
+    f_white = fields.normal(0.0)
+    f_corr = fields.normal(params.noise_correlation_px)
+    layers: dict = {"ir": ir}
+    surface = depth > 0
+
+    # 1 + 4: disparity, and the grazing angle to the left imager
+    left = np.asarray(rig.left_ir_in_color_m, dtype=np.float64)
+    cos_start, cos_full = (math.cos(math.radians(a)) for a in (params.grazing_start_deg, params.grazing_full_deg))
+    disp_true, p_graze = _prepare(depth, normals, color_k.fx, color_k.fy, color_k.cx, color_k.cy,
+                                  left[0], left[1], left[2], fb, cos_start, cos_full, params.grazing_max_prob)
+
+    # 3. who sees and who lights each point (true geometry)
+    tol = dict(rel_tol=params.visibility_rel_tol, abs_tol_m=params.visibility_abs_tol_m)
+    seen_left = visible_from(depth, color_k, ir, left, **tol)
+    seen_right = visible_from(depth, color_k, ir, rig.right_ir_in_color_m, **tol)
+    lit = visible_from(depth, color_k, ir, rig.projector_in_color_m, **tol)
+    layers["hidden_left"] = surface & ~seen_left
+    layers["hidden_right"] = surface & seen_left & ~seen_right
+    layers["shadow"] = surface & ~lit
+    layers["shadow_loss"] = shadow_loss = _draw(f_shadow, params.shadow_dropout_prob, layers["shadow"])
+    layers["grazing"] = grazing = _draw(f_grazing, p_graze, p_graze > 0)
+
+    # 5. silhouettes: holes, and foreground / background mixing
+    fg_edge, bg_edge = _edges(disp_true, np.float32(params.edge_disparity_jump_px))
+    edge = fg_edge | bg_edge
+    layers["edge"] = edge
+    d_fg, d_bg = _distance(fg_edge) / s, _distance(bg_edge) / s  # IR px
+    d_edge = np.minimum(d_fg, d_bg)
+    layers["edge_distance_px"] = d_edge
+    band = params.edge_hole_band_px
+    if band > 0 and params.edge_hole_prob > 0:
+        p_hole = params.edge_hole_prob * np.clip(2.0 - d_edge / band, 0.0, 1.0)
+        edge_hole = _draw(f_hole, p_hole, surface & (p_hole > 0))
+    else:
+        edge_hole = np.zeros((h, w), bool)
+    layers["edge_hole"] = edge_hole
+    z = depth.copy()
+    big = np.float32(3.0e38)
+    z_fg = cv2.erode(np.where(surface, depth, big), _disc(params.fatten_px * s))  # nearest surface around
+    # behind the foreground by more than an edge's disparity jump (a smooth slope is no edge)
+    jump = np.float32(params.edge_disparity_jump_px)
+    behind = ~surface | (fb / np.minimum(z_fg, big) - disp_true > jump)
+    fattened = _draw(f_mix, params.fatten_prob, (d_fg <= params.fatten_px) & behind & ~fg_edge & (z_fg < big))
+    z_bg = cv2.dilate(depth, _disc(params.thin_px * s))  # farthest surface around
+    in_front = surface & (disp_true - fb / np.maximum(z_bg, np.float32(1e-6)) > jump)
+    thinned = _draw(f_mix, params.thin_prob, (d_bg <= params.thin_px) & in_front & ~bg_edge & ~fattened)
+    z[fattened] = z_fg[fattened]
+    z[thinned] = z_bg[thinned]
+    layers["fattened"], layers["thinned"] = fattened, thinned
+
+    # 6. specular surfaces: mirrors show a virtual image, glossy highlights blind the matcher
+    met_lut, rough_lut = _material_tables(scene)
+    ids = np.where(surface, mask, 0).astype(np.intp)
+    if scene.get("mode") == "material":  # its mask is 255 on the one object (pass_index 1)
+        ids = np.where(ids > 0, 1, 0)
+    strength = np.where(surface, mirror_strength(met_lut, rough_lut, params)[ids], 0.0).astype(np.float32)
+    gloss = np.where(surface, glossiness(rough_lut, params)[ids], 0.0).astype(np.float32)
+    layers["mirror_strength"], layers["gloss"] = strength, gloss
+    mirror = _draw(f_mirror, params.mirror_follow_prob * strength, (strength > 0) & ~fattened & ~thinned)
+    mirror_miss = np.zeros((h, w), bool)
+    if mirror.any():
+        plane = _table_plane(sample)
+        idx = np.flatnonzero(mirror)
+        if plane is None:
+            zv = np.zeros(idx.size)
+        else:
+            v, u = np.divmod(idx, w)
+            rays = np.stack([(u - color_k.cx) / color_k.fx, (v - color_k.cy) / color_k.fy, np.ones(idx.size)], axis=1)
+            zv = virtual_depth(depth.ravel()[idx].astype(np.float64), rays,
+                               normals.reshape(-1, 3)[idx].astype(np.float64), plane)
+        z.ravel()[idx] = zv
+        mirror_miss.ravel()[idx] = zv <= 0
+    layers["mirror"], layers["mirror_miss"] = mirror & ~mirror_miss, mirror_miss
+    highlight = np.zeros((h, w), bool)
+    color = sample.get("color")
+    glossy = gloss > 0
+    if color is not None and glossy.any():
+        grey = cv2.cvtColor(np.ascontiguousarray(color, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
+        hist = np.bincount(grey[surface], minlength=256)
+        median = _SRGB_TO_LINEAR[int(np.searchsorted(np.cumsum(hist), (hist.sum() + 1) // 2))]
+        gain = min(1.0, params.exposure_target_linear / max(float(median), 1e-6))
+        threshold = float(srgb_to_linear(np.float64(params.highlight_luminance))) / gain
+        highlight = _SRGB_TO_LINEAR[grey] > threshold
+        grow = int(round(params.highlight_grow_px * s))
+        if grow > 0 and highlight.any():
+            highlight = cv2.dilate(highlight.astype(np.uint8), _disc(grow)).astype(bool)
+        highlight &= glossy
+    layers["highlight"] = highlight
+    layers["highlight_loss"] = high_loss = _draw(f_high, params.highlight_dropout_prob * gloss, highlight)
+
+    # 7. disparity noise (larger on curved shiny surfaces), range, subpixel and depth grids
+    sigma = np.full((h, w), rig.subpixel_rms_px, np.float32)
+    if glossy.any():
+        bend = np.minimum(_curvature(normals, ids, edge, gloss) * np.float32(s) / params.curvature_ref_rad_per_px, 1.0)
+        sigma *= 1.0 + gloss * (params.glossy_noise_gain + params.curved_noise_gain * bend)
+    layers["noise_sigma_px"] = sigma
+    # a pixel's own point must be seen by both imagers; a pixel fattened over empty background
+    # has no point of its own and shows the foreground
+    valid = np.where(surface, seen_left & seen_right, fattened)
+    valid &= (z > 0) & ~shadow_loss & ~grazing & ~edge_hole & ~high_loss
+    a = params.noise_correlated_fraction
+    out = np.empty((h, w), np.float32)
+    fixed = np.empty((h, w), np.int16)
+    out_of_range = np.zeros((h, w), bool)
+    _measure(z, valid, sigma, f_white, f_corr, math.sqrt(1.0 - a), math.sqrt(a), fb,
+             float(params.disparity_step_px), float(rig.disparity_search_px - 1), rig.depth_unit_m,
+             rig.min_range_m(ir), rig.max_range_m, out, fixed, out_of_range)
+    layers["out_of_range"] = out_of_range
+
+    # 8. speckle removal on the 1/16 px fixed-point disparity (OpenCV's matchers' format)
+    area = int(round(params.speckle_max_area_px * s * s))
+    speckle = np.zeros((h, w), bool)
+    if area > 0:
+        before = fixed > 0
+        fixed, _ = cv2.filterSpeckles(fixed, 0, area, int(round(16.0 * params.speckle_max_diff_px)))
+        speckle = before & (fixed == 0)
+        out[speckle] = 0.0
+    layers["speckle"] = speckle
+    return out, layers
+
+
+def write_raw_depth(path: str | Path, depth_m: np.ndarray, rig: D435Rig = D435Rig()) -> None:
+    """Write raw depth as the camera would: uint16 PNG, 1 unit = ``rig.depth_unit_m`` (1 mm).
+    Atomic."""
+    write_depth_png(path, depth_m, depth_scale=rig.depth_unit_m)
