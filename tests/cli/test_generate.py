@@ -123,7 +123,7 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capfd, case):
     elif case == "file":
         out.write_text("x")
     elif case == "ray":
-        args += ["--ray", "auto"]
+        args += ["--ray", "127.0.0.1:1"]  # nothing listens there (or Ray is not installed)
     elif case == "no_textures":
         args += ["--textures", str(tmp_path / "missing")]
     elif case == "empty_hdris":

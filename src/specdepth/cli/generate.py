@@ -7,7 +7,9 @@ once complete (rendered into a temporary folder, then renamed); a run that is st
 complete samples only, and the same command again renders only the missing ones.
 
 Workers are processes of the ``spawn`` context; each imports Blender once and takes indices from
-one shared queue. Blender's own console output is sent to /dev/null in the workers.
+one shared queue. Blender's own console output is sent to /dev/null in the workers. With
+``--ray`` the workers are Ray actors instead (:mod:`specdepth.scene.distributed`), on this
+machine or a cluster, writing into the same (shared) output folder the same way.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from pathlib import Path
 from specdepth.cli.console import console
 from specdepth.errors import InputError
 from specdepth.scene import HDRI_SUFFIXES, PRESET_NAMES, TEXTURE_SUFFIXES, SamplingSettings, custom, scan_asset_folder
-from specdepth.scene.dataset import MODES, SAMPLER_MODES, dataset_settings, open_dataset, sample_dir
+from specdepth.scene.dataset import MODES, dataset_settings, open_dataset
+from specdepth.scene.worker import load_renderer, silence_output
 
 DEFAULT_FOV_DEG = 40.0
 _POLL_S = 0.2
@@ -65,11 +68,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"folder of texture images ({', '.join(TEXTURE_SUFFIXES)}); default scikit-image's images")
     p.add_argument("--hdris", type=Path, default=None, metavar="DIR",
                    help=f"folder of HDRI environments ({', '.join(HDRI_SUFFIXES)}); default none")
+    p.add_argument("--sensor", choices=("rules", "stereo"), default=None,
+                   help="also simulate what a RealSense D435 would have measured: raw_depth.png (uint16 mm, aligned "
+                        "to color.png, 0 = no depth). rules: from the ground-truth passes (fast); stereo: renders the "
+                        "two IR views under the dot projector and stereo-matches them (about 3x the render cost)")
+    p.add_argument("--keep-ir", action="store_true",
+                   help="with --sensor stereo: keep the IR pair as ir_left.png and ir_right.png")
     p.add_argument("--settle-frames", type=int, default=defaults.settle_frames, metavar="F",
                    help=f"physics frames to let objects settle (depth mode; default {defaults.settle_frames})")
-    p.add_argument("--workers", type=int, default=1, metavar="K",
-                   help="render processes (each renders with 2 threads; default 1)")
-    p.add_argument("--ray", default=None, metavar="ADDRESS", help="Ray cluster address (not available yet)")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="render processes (each renders with 2 threads; default 1, with --ray one per CPU "
+                        "of the cluster)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="render on Ray: 'auto' starts a local Ray instance (or joins RAY_ADDRESS's cluster), "
+                        "HOST:PORT joins the cluster whose head node is there. OUT (and --textures/--hdris) must "
+                        "be on a filesystem every node shares, at the same path; every node needs "
+                        "specdepth[render]. Needs the extra: pip install 'specdepth[distributed]'")
     p.add_argument("--force", action="store_true",
                    help="write into a folder of other settings or another generator version (mixes datasets; "
                         "existing samples are never overwritten)")
@@ -94,7 +108,7 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
         raise InputError(f"--count must be positive, got {args.count}")
     if args.seed < 0:
         raise InputError(f"--seed must not be negative, got {args.seed}")
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     if args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
@@ -102,18 +116,15 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
         raise InputError(f"--settle-frames must be at least 1, got {args.settle_frames}")
     textures = tuple(scan_asset_folder(args.textures, TEXTURE_SUFFIXES)) if args.textures else ()
     hdris = tuple(scan_asset_folder(args.hdris, HDRI_SUFFIXES)) if args.hdris else ()
+    if args.keep_ir and args.sensor != "stereo":
+        raise InputError("--keep-ir needs --sensor stereo (only the stereo level renders IR images)")
     return SamplingSettings(split=args.shapes, camera=_camera(args), texture_files=textures, hdri_files=hdris,
                             render_samples=args.samples, denoise=not args.no_denoise,
-                            settle_frames=args.settle_frames)
+                            settle_frames=args.settle_frames, sensor=args.sensor, keep_ir=args.keep_ir)
 
 
 # ---------------------------------------------------------------------------------------------
 # Worker processes
-
-
-# Blender adds its script folders (holding a pure-Python ``bpy`` package) to sys.path; a spawned
-# child inherits a parent's sys.path, and that package would shadow the real ``bpy`` module.
-_BLENDER_SCRIPTS = re.compile(r"[\\/](bpy|blender)[\\/]\d+\.\d+[\\/]scripts([\\/]|$)")
 
 
 def _worker(tasks, results, stop, out: str, mode: str, seed: int, settings: SamplingSettings) -> None:
@@ -127,31 +138,16 @@ def _worker(tasks, results, stop, out: str, mode: str, seed: int, settings: Samp
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     pid = os.getpid()
     try:
-        devnull = os.open(os.devnull, os.O_WRONLY)  # Blender's "Fra:", "Saved:" lines
-        os.dup2(devnull, 1)
-        os.dup2(devnull, 2)
-        if "bpy" not in sys.modules:
-            sys.path[:] = [p for p in sys.path if not _BLENDER_SCRIPTS.search(p)]
-        from specdepth.scene.blender import render_sample
-        from specdepth.scene.sampling import SAMPLERS
-
-        sampler = SAMPLERS[SAMPLER_MODES[mode]]
+        silence_output()
+        render = load_renderer(mode, out, seed, settings)
         results.put(("ready", None, pid))
         while not stop.is_set():
             index = tasks.get()
             if index is None or stop.is_set():
                 break
             results.put(("start", index, pid))
-            t0 = time.perf_counter()
-            try:
-                render_sample(sampler(seed, index, settings), sample_dir(out, index))
-            except FileExistsError:
-                results.put(("skip", index, pid))
-                continue
-            except Exception:
-                results.put(("fail", index, traceback.format_exc()))
-                continue
-            results.put(("done", index, time.perf_counter() - t0))
+            kind, info = render(index)
+            results.put((kind, index, pid if kind == "skip" else info))
     except KeyboardInterrupt:
         pass
     except Exception:
@@ -260,27 +256,74 @@ def render_indices(out: Path, indices: list[int], total: int, mode: str, seed: i
     return result
 
 
+def render_indices_ray(cluster, out: Path, indices: list[int], total: int, mode: str, seed: int,
+                       settings: SamplingSettings, dataset: dict, workers: int) -> RunResult:
+    """Render ``indices`` with ``workers`` Ray actors on ``cluster``, with the same progress and
+    result as :func:`render_indices`."""
+    from specdepth.scene.distributed import render_on_cluster
+
+    result = RunResult()
+    if not indices:
+        return result
+    t0 = time.perf_counter()
+    progress = _progress()
+    with progress:
+        task = progress.add_task("render", total=total, completed=total - len(indices), rendered=0)
+
+        def on_event(kind: str, index, info) -> None:
+            if kind == "fail":
+                result.failed[index] = info
+            elif kind in ("done", "skip"):
+                if kind == "done":
+                    result.rendered.append(index)
+                progress.update(task, advance=1, rendered=len(result.rendered))
+            elif kind == "warn":
+                progress.console.print(f"[yellow]warning:[/yellow] {info}")
+
+        def on_stop(in_flight: int) -> None:
+            progress.console.print(f"[yellow]stopping:[/yellow] letting {in_flight} render(s) in progress finish "
+                                   "(Ctrl-C again to kill them; their temporary folders are removed by the next run)")
+
+        result.interrupted = render_on_cluster(cluster, out, indices, mode, seed, settings, dataset, workers,
+                                               on_event, on_stop)
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
 def _first_line_of_error(tb: str) -> str:
     lines = [line for line in tb.strip().splitlines() if line.strip()]
     return lines[-1] if lines else tb
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.ray is not None:
-        raise InputError("Ray fan-out is not available yet; use --workers K on one machine")
     settings = settings_from_args(args)
     if importlib.util.find_spec("bpy") is None:
         raise InputError("generate needs Blender as a Python module: pip install 'specdepth[render]'")
     ident = dataset_settings(args.mode, args.seed, settings)
+    if args.ray is None:
+        return _run(args, settings, ident, None)
+    from specdepth.scene.distributed import connect
+
+    with connect(args.ray) as cluster:  # before the dataset: a bad address creates nothing
+        return _run(args, settings, ident, cluster)
+
+
+def _run(args: argparse.Namespace, settings: SamplingSettings, ident: dict, cluster) -> int:
     with open_dataset(args.output, ident, force=args.force, count=args.count) as ds:
         todo = [i for i in ds.missing() if i < args.count]
         present = args.count - len(todo)
         k = settings.intrinsics()
+        workers = args.workers or (max(1, cluster.cpus) if cluster else 1)
+        where = f" Ray worker(s) on {cluster.description}" if cluster else " worker(s)"
         console.print(f"dataset [bold]{args.output}[/bold]: {args.mode} mode, seed {args.seed}, "
                       f"{k.width}x{k.height}, {settings.render_samples} spp; {present} of {args.count} present, "
-                      f"{len(todo)} to render with {min(args.workers, max(len(todo), 1))} worker(s)")
+                      f"{len(todo)} to render with {min(workers, max(len(todo), 1))}{where}")
         try:
-            result = render_indices(args.output, todo, args.count, args.mode, args.seed, settings, args.workers)
+            if cluster is None:
+                result = render_indices(args.output, todo, args.count, args.mode, args.seed, settings, workers)
+            else:
+                result = render_indices_ray(cluster, args.output, todo, args.count, args.mode, args.seed, settings,
+                                            ds.manifest["settings"], workers)
         finally:
             manifest = ds.write_manifest()
     rate = f", {60.0 * len(result.rendered) / result.seconds:.1f} samples/min" if result.rendered else ""
