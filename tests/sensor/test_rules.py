@@ -342,7 +342,10 @@ def test_mirror_sphere_on_the_table():
     print(f"mirror sphere: {obj.sum()} px, missing {(obj & (out == 0)).mean() / obj.mean():.3f}, wrong {wrong.sum() / obj.sum():.3f}, "
           f"too far {(wrong & (out > gt)).sum()}")
     assert ((obj & (out == 0)) | wrong).sum() >= 0.5 * obj.sum()
-    assert (wrong & (out > gt)).sum() >= 0.85 * wrong.sum() > 0
+    # "mostly too far" (issue 4). Measured: 98 % with white noise; 76 % since the noise was
+    # calibrated on real captures (correlated over 4 px, so some noise patches on the curved
+    # shiny surface survive speckle removal and are > 10 mm off, either way).
+    assert (wrong & (out > gt)).sum() >= 0.7 * wrong.sum() > 0
     # the top of the sphere reflects the sky: no depth; its lower half shows the table, too far
     assert layers["mirror_miss"][obj].any() and layers["mirror"][obj].any()
     out_m = simulate_rules(matte)

@@ -184,8 +184,13 @@ class RulesParams:
     curvature_ref_rad_per_px: float = 0.05
     #: Share of the noise variance correlated over ``noise_correlation_px`` (the matching
     #: window averages neighbouring errors); the rest is white. The total RMS is unchanged.
-    noise_correlated_fraction: float = 0.5
-    noise_correlation_px: float = 1.0
+    #: Calibrated on real D435 captures (benchmarks/sensor_calibration.py, plane-fit residuals
+    #: in 9x9 windows, as implied subpixel RMS): ClearGrasp 0.047 px, librealsense .bag 0.040,
+    #: UCN 0.029; the first cut (0.5 over 1 px) gave 0.078, this 0.046 (5x5: real 0.023-0.040,
+    #: sim 0.045; 21x21: real 0.061-0.107, sim 0.058 -- the real camera's long-wavelength
+    #: ripple is not modelled).
+    noise_correlated_fraction: float = 0.8
+    noise_correlation_px: float = 4.0
     #: Subpixel grid of the reported disparity, pixels: we take the D4 ASIC's 5 fractional bits
     #: (librealsense's disparity format, 32 · f · B / Z); 0 switches the grid off.
     disparity_step_px: float = 1.0 / 32.0
@@ -362,6 +367,9 @@ def _measure(z, valid, sigma, white, corr, wa, wb, fb, step, d_max, unit, z_min,
             out[v, u] = 0.0
             fixed[v, u] = 0
             if not valid[v, u]:
+                continue
+            if z[v, u] > z_max:  # beyond the projector's reach: no dots, whatever the noise
+                out_of_range[v, u] = True
                 continue
             d = fb / z[v, u] + sigma[v, u] * (wa * white[v, u] + wb * corr[v, u])
             if step > 0.0:
