@@ -13,7 +13,8 @@ from specdepth.io.depth import read_depth
 from specdepth.scene import SamplingSettings, custom, preset, sample_tabletop
 from specdepth.sensor import D435Rig, ir_intrinsics
 from specdepth.sensor.rules import (RulesParams, glossiness, mirror_strength, simulate_rules,
-                                    simulate_rules_layers, virtual_depth, write_raw_depth)
+                                    simulate_rules_layers, virtual_depth)
+from specdepth.sensor.outputs import write_raw_depth
 
 RIG = D435Rig()
 K = custom(160, 120, 40.0)  # fx = fy = 219.8 px; a custom camera's IR imagers copy it

@@ -65,11 +65,14 @@ def sample_folders(path: Path) -> list[Path]:
 def _simulate_rules(folder: Path, keep_ir: bool) -> None:
     from specdepth.scene.sample import read_sample
     from specdepth.sensor import D435Rig
+    from specdepth.sensor.d435 import ir_intrinsics_of
     from specdepth.sensor.outputs import write_sensor_outputs
     from specdepth.sensor.rules import RulesParams, simulate_rules
 
     rig, params = D435Rig(), RulesParams()
-    write_sensor_outputs(folder, simulate_rules(read_sample(folder), rig, params), "rules", rig, params)
+    sample = read_sample(folder)
+    write_sensor_outputs(folder, simulate_rules(sample, rig, params), "rules", rig, params,
+                         ir=ir_intrinsics_of(sample["scene"]["camera"]))
 
 
 def _stereo_backend():

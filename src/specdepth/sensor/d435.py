@@ -77,3 +77,10 @@ def ir_intrinsics(color: Intrinsics, preset: str | None) -> Intrinsics:
         return color
     f = color.fx * D435_IR_OVER_COLOR_FX
     return Intrinsics(color.width, color.height, f, f, (color.width - 1) / 2.0, (color.height - 1) / 2.0)
+
+
+def ir_intrinsics_of(camera: dict) -> Intrinsics:
+    """IR intrinsics for a scene description's ``camera`` (its ``intrinsics`` and ``preset``)."""
+    from specdepth.camera.intrinsics import intrinsics_from_dict
+
+    return ir_intrinsics(intrinsics_from_dict(camera["intrinsics"], "camera.intrinsics"), camera.get("preset"))

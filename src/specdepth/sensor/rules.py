@@ -36,7 +36,7 @@ on the D435 colour presets one IR pixel is 615 / 427 ≈ 1.44 colour pixels.
 
 Everything happens in the colour camera's pixel grid, and the result is the raw depth aligned to
 colour: float32 (H, W) planar metres, 0 = no depth, on the ``rig.depth_unit_m`` grid (what the
-camera writes as ``raw_depth.png``, uint16 millimetres; :func:`write_raw_depth`).
+camera writes as ``raw_depth.png``, uint16 millimetres; :mod:`specdepth.sensor.outputs`).
 
 The left invalid band: a point must be seen by the right imager, 64.3 mm right of the colour
 camera. With a custom camera the IR imagers copy the colour camera, so the band is
@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import cv2
 import numba as nb
@@ -66,7 +65,6 @@ from scipy.special import ndtri
 
 from specdepth.colorspace import srgb_to_linear
 from specdepth.camera.intrinsics import intrinsics_from_dict
-from specdepth.io.depth import write_depth_png
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
 from specdepth.sensor.warp import visible_from
 
@@ -646,9 +644,3 @@ def simulate_rules_layers(sample: dict, rig: D435Rig = D435Rig(), params: RulesP
         out[speckle] = 0.0
     layers["speckle"] = speckle
     return out, layers
-
-
-def write_raw_depth(path: str | Path, depth_m: np.ndarray, rig: D435Rig = D435Rig()) -> None:
-    """Write raw depth as the camera would: uint16 PNG, 1 unit = ``rig.depth_unit_m`` (1 mm).
-    Atomic."""
-    write_depth_png(path, depth_m, depth_scale=rig.depth_unit_m)

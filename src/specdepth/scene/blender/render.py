@@ -213,6 +213,7 @@ def simulate_sensor(handles, description: dict, sample: dict, folder: Path, leve
     from specdepth.camera.intrinsics import intrinsics_from_dict
     from specdepth.scene.blender.ir import render_ir_pair
     from specdepth.sensor import D435Rig
+    from specdepth.sensor.d435 import ir_intrinsics_of
     from specdepth.sensor.outputs import write_sensor_outputs
     from specdepth.sensor.rules import RulesParams, simulate_rules
     from specdepth.sensor.stereo import SGBMParams, stereo_raw_depth
@@ -220,13 +221,15 @@ def simulate_sensor(handles, description: dict, sample: dict, folder: Path, leve
     rig = D435Rig()
     if level == "rules":
         params = RulesParams()
-        write_sensor_outputs(folder, simulate_rules(sample, rig, params), level, rig, params)
+        write_sensor_outputs(folder, simulate_rules(sample, rig, params), level, rig, params,
+                             ir=ir_intrinsics_of(description["camera"]))
     elif level == "stereo":
         cam = description["camera"]
         params = SGBMParams()
-        left, right = render_ir_pair(handles, description, rig)
+        left, right = render_ir_pair(handles, description, rig, passes=sample)  # ambient IR from the colour pass
         raw = stereo_raw_depth(left, right, intrinsics_from_dict(cam["intrinsics"]), cam.get("preset"), rig, params)
-        write_sensor_outputs(folder, raw, level, rig, params, (left, right) if keep_ir else None)
+        write_sensor_outputs(folder, raw, level, rig, params, (left, right) if keep_ir else None,
+                             ir=ir_intrinsics_of(cam))
     else:
         raise ValueError(f"sensor level must be 'rules' or 'stereo', got {level!r}")
 

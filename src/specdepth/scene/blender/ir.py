@@ -1,0 +1,414 @@
+"""The D435's two infrared views of a built scene, lit by its dot projector (issue 4, ``stereo``).
+
+:func:`render_ir_pair` runs right after :func:`~specdepth.scene.blender.render.render_passes`,
+on the same built (and settled) scene, and returns the left and right IR images as uint8
+(H, W) greyscale -- the input of :func:`specdepth.sensor.stereo.stereo_raw_depth`.
+
+Model (every length in metres, OpenCV camera axes; rig geometry from
+:class:`~specdepth.sensor.d435.D435Rig`):
+
+- Imagers: pinholes with :func:`~specdepth.sensor.d435.ir_intrinsics` at the colour camera's
+  pose translated along its x axis by ``rig.left_ir_in_color_m`` / ``rig.right_ir_in_color_m``,
+  same orientation: an ideally rectified pair, disparity is a pure x shift.
+- Projector: a point spot light (radius 0: sharp dots and shadows) at
+  ``rig.projector_in_color_m``, aimed along the camera axis, whose light node tree looks the
+  ray direction up in a random-dot image (Texture Coordinate "Normal" is the direction in the
+  light's frame, -z forward; (x, y) / -z is the projector's image plane). The image is
+  :func:`dot_pattern`: Gaussian dots (sigma ``DotPattern.sigma_px`` = 0.8 IR px, FWHM 1.9 px;
+  peaks 0.5..1) at uniformly random places, ``DotPattern.density`` (0.06) dots per IR pixel
+  -- 1,150 at 160x120, 6,100 at 424x240 -- over the IR view plus margins (the projector sits
+  25 mm beside each imager). The pattern scales with the IR pixels, so that it stays ~2 px
+  dots at any resolution. A real D435 has one fixed pattern: ``DotPattern.seed`` is fixed.
+- Ambient IR: the colour render's lighting (world, lights, emitters) times ``ambient`` (0.08);
+  materials unchanged (IR reflectance = the luminance, Rec. 709 weights of linear RGB). With
+  the colour passes given (``passes``, the default route), the IR renders see the projector
+  alone and the ambient term is the colour render's luminance reprojected into each IR view
+  through the ground-truth depth (:func:`ambient_in_view`). Why: rendered together with the
+  dimmed lights, Cycles picks one light per shading point, the rarely picked ambient lights
+  come back with large weights, and at 8 spp the IR image had 21 DN RMS of render noise
+  (projector alone: 6 DN; measured on a 160x120 studio scene), which made SGBM's disparity
+  0.35 px RMS instead of 0.16. The reprojection costs ~1 ms and is exact but for view-dependent
+  ambient effects (highlights of the dimmed lights move with the surface, not with the
+  mirror image) -- 8 % of the colour light under the projector's dots. Without ``passes``
+  the dimmed lights are rendered in Cycles instead (noisier, same cost).
+- Exposure and sensor: a linear sensor; auto-exposure maps the 99th percentile of the two
+  views' luminance to ``IRNoise.exposure_target_dn`` (one gain for both, as the D435 shares
+  its exposure); then shot-like Gaussian noise (variance ``read_dn**2 + I / conversion``: 1 DN
+  read noise, 3.1 DN at 220 DN), rounding and clipping to 8 bits.
+- Cycles: the description's samples (or ``samples``), no denoising (it wipes the dots), only
+  the combined pass, its seeds from (seed, index) and the view; pixel filter unchanged.
+
+The scene is left modified (projector added, lights dimmed, compositor replaced), which is
+fine since the generator rebuilds the scene for every sample; the scene camera and
+resolution are restored. The temporary EXRs go to a private temporary folder, removed.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import bpy
+import cv2
+import numpy as np
+from mathutils import Matrix
+from scipy import ndimage
+
+from specdepth.camera import Intrinsics
+from specdepth.colorspace import srgb_to_linear
+from specdepth.io.exr import read_exr
+from specdepth.scene.blender.build import make_camera
+from specdepth.scene.blender.render import BACKGROUND_DEPTH_M, THREADS, cycles_seed
+from specdepth.scene.description import camera_rotation
+from specdepth.sensor.d435 import D435Rig, ir_intrinsics
+from specdepth.sensor.warp import warp_depth
+
+#: Scale of the ambient IR: world, lights and emitters of the colour render are multiplied by it.
+AMBIENT_IR = 0.08
+#: Gaussian blur (colour pixels) of the reprojected ambient: no render noise, no reflections
+#: painted on surfaces as texture (see the module notes).
+AMBIENT_BLUR_PX = 2.0
+#: Rec. 709 luminance weights (linear RGB), the IR reflectance of a material.
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+#: Projector power, W (Blender's spot-light watts). A dot of pattern value 1 on a white matte
+#: surface 0.5 m away then has radiance ~1, about the colour render's brightest table; only its
+#: ratio to the dimmed ambient matters, since exposure is automatic.
+PROJECTOR_POWER_W = 8.5
+
+
+@dataclass(frozen=True)
+class DotPattern:
+    """The projector's random-dot image, in IR-pixel units (so it scales with the resolution)."""
+
+    #: Dots per IR pixel of the view (0.06: ~6,100 dots at 424x240, ~1,150 at 160x120).
+    density: float = 0.06
+    #: Gaussian sigma of a dot, IR pixels (FWHM 1.9 px). Measured (160x120 matte table, SGBM
+    #: 7x7): sigma 0.5 px gave 0.18 px RMS disparity error, 0.8 px 0.16; sharper dots alias.
+    sigma_px: float = 0.8
+    #: Texels per IR pixel (dot centres on a 1/supersample grid).
+    supersample: int = 3
+    #: Extra view on each side, as a fraction of fx (horizontal) and of fy (vertical).
+    margin: tuple[float, float] = (0.3, 0.1)
+    #: Brightness range of the dots (peak values).
+    brightness: tuple[float, float] = (0.5, 1.0)
+    #: The pattern's seed (fixed: one pattern per camera).
+    seed: int = 435
+
+
+@dataclass(frozen=True)
+class IRNoise:
+    """Exposure and noise of the IR imagers, in 8-bit digital numbers (DN)."""
+
+    #: Auto-exposure: the 99th percentile of the pair's luminance lands here.
+    exposure_target_dn: float = 220.0
+    #: The exposure percentile.
+    exposure_percentile: float = 99.0
+    #: Read noise, DN RMS.
+    read_dn: float = 1.0
+    #: Conversion gain, electrons per DN: shot-noise variance = I / conversion (I in DN).
+    conversion: float = 25.0
+
+
+def _k_key(k: Intrinsics) -> tuple:
+    return (k.width, k.height, float(k.fx), float(k.fy), float(k.cx), float(k.cy))
+
+
+@functools.lru_cache(maxsize=4)
+def _pattern_cached(k_key: tuple, pattern: DotPattern):
+    w, h, fx, fy, _, _ = k_key
+    s = int(pattern.supersample)
+    mx, my = pattern.margin
+    # The image spans the IR view (edge to edge) plus the margins, symmetric about the axis.
+    half_w = w / 2.0 + mx * fx
+    half_h = h / 2.0 + my * fy
+    tw, th = int(math.ceil(2 * half_w * s)), int(math.ceil(2 * half_h * s))
+    rng = np.random.default_rng([pattern.seed, 0x1A5E])
+    n = rng.poisson(pattern.density * (tw * th) / (s * s))
+    img = np.zeros((th, tw), np.float64)
+    ix = rng.integers(0, tw, n)
+    iy = rng.integers(0, th, n)
+    np.add.at(img, (iy, ix), rng.uniform(*pattern.brightness, n))
+    sigma = pattern.sigma_px * s
+    img = ndimage.gaussian_filter(img, sigma, mode="constant", truncate=3.0) * (2 * math.pi * sigma * sigma)
+    img = np.clip(img, 0.0, 1.0).astype(np.float32)
+    img.flags.writeable = False
+    # Projector focal length in texels along x and y (same angular scale as the IR camera).
+    return img, fx * s, fy * s
+
+
+def dot_pattern(ir_k: Intrinsics, pattern: DotPattern = DotPattern()) -> tuple[np.ndarray, float, float]:
+    """The projector image for IR intrinsics ``ir_k``: float32 (th, tw) in [0, 1], row 0 at the
+    top, centred on the projector's axis, and its focal lengths (fx, fy) in texels. A ray with
+    direction (x, y, 1) in the projector frame (OpenCV axes) hits texel column
+    ``tw / 2 + fx * x`` and row ``th / 2 + fy * y`` (continuous coordinates, 0 = left/top edge)."""
+    return _pattern_cached(_k_key(ir_k), pattern)
+
+
+def _projector_image(img: np.ndarray) -> "bpy.types.Image":
+    th, tw = img.shape
+    # 8-bit (the pattern needs no more; 4 bytes a texel: 22 MB at 848x480 instead of 90).
+    image = bpy.data.images.new("ir_dot_pattern", tw, th, alpha=False, float_buffer=False)
+    image.colorspace_settings.name = "Non-Color"  # before the pixels: changing it resets them
+    rgba = np.empty((th, tw, 4), np.float32)
+    rgba[..., :3] = img[::-1, :, None]  # Blender's rows go bottom-up
+    rgba[..., 3] = 1.0
+    image.pixels.foreach_set(rgba.ravel())
+    image.update()
+    return image
+
+
+def add_projector(scene, matrix_world: Matrix, ir_k: Intrinsics, pattern: DotPattern = DotPattern(),
+                  power_w: float = PROJECTOR_POWER_W) -> "bpy.types.Object":
+    """A spot light at ``matrix_world`` (Blender axes: -z forward, +y up) projecting
+    :func:`dot_pattern`. Returns the light object."""
+    img, pfx, pfy = dot_pattern(ir_k, pattern)
+    th, tw = img.shape
+    data = bpy.data.lights.new("ir_projector", "SPOT")
+    data.energy = power_w
+    data.color = (1.0, 1.0, 1.0)
+    data.shadow_soft_size = 0.0  # a point source: sharp dots, sharp shadows
+    data.spot_blend = 0.0
+    half_diag = math.atan(math.hypot(tw / 2 / pfx, th / 2 / pfy))
+    data.spot_size = min(math.pi, 2 * half_diag + math.radians(2))
+    data.use_nodes = True
+    nt = data.node_tree
+    coords = nt.nodes.new("ShaderNodeTexCoord")
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    nt.links.new(coords.outputs["Normal"], sep.inputs["Vector"])
+    forward = nt.nodes.new("ShaderNodeMath")  # -z: the distance along the axis
+    forward.operation = "MULTIPLY"
+    forward.inputs[1].default_value = -1.0
+    nt.links.new(sep.outputs["Z"], forward.inputs[0])
+    plane = []
+    for axis in ("X", "Y"):
+        div = nt.nodes.new("ShaderNodeMath")
+        div.operation = "DIVIDE"
+        nt.links.new(sep.outputs[axis], div.inputs[0])
+        nt.links.new(forward.outputs["Value"], div.inputs[1])
+        plane.append(div)
+    comb = nt.nodes.new("ShaderNodeCombineXYZ")
+    nt.links.new(plane[0].outputs["Value"], comb.inputs["X"])
+    nt.links.new(plane[1].outputs["Value"], comb.inputs["Y"])
+    # (x, y) on the image plane (y up in Blender's frame) -> texture UV in [0, 1] (v up):
+    # U = 0.5 + x * fx / tw, V = 0.5 + y_up * fy / th, which is dot_pattern's row mapping
+    # since Blender stores the rows bottom-up.
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.vector_type = "POINT"
+    mapping.inputs["Scale"].default_value = (pfx / tw, pfy / th, 1.0)
+    mapping.inputs["Location"].default_value = (0.5, 0.5, 0.0)
+    nt.links.new(comb.outputs["Vector"], mapping.inputs["Vector"])
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = _projector_image(img)
+    tex.interpolation = "Linear"
+    tex.extension = "CLIP"  # black outside the pattern
+    nt.links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+    nt.links.new(tex.outputs["Color"], nt.nodes["Emission"].inputs["Color"])
+    obj = bpy.data.objects.new("ir_projector", data)
+    obj.matrix_world = matrix_world
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def dim_ambient(scene, factor: float, keep=()) -> None:
+    """Multiply the world background, every light (but ``keep``) and every emission shader of
+    the scene by ``factor``."""
+    world = scene.world
+    if world is not None and world.node_tree is not None:
+        for node in world.node_tree.nodes:
+            if node.bl_idname == "ShaderNodeBackground":
+                node.inputs["Strength"].default_value *= factor
+    keep = {o.name for o in keep}
+    for obj in scene.objects:
+        if obj.type == "LIGHT" and obj.name not in keep:
+            obj.data.energy *= factor
+    for mat in bpy.data.materials:
+        if mat.node_tree is None:
+            continue
+        for node in mat.node_tree.nodes:
+            if node.bl_idname == "ShaderNodeEmission":
+                node.inputs["Strength"].default_value *= factor
+            elif node.bl_idname == "ShaderNodeBsdfPrincipled":
+                node.inputs["Emission Strength"].default_value *= factor
+
+
+def _configure_ir_render(scene, samples: int, out_dir: Path) -> None:
+    """Cycles settings for the IR views; complete, so that a scene rebuilt without the colour
+    render (e.g. to re-simulate an existing sample) renders the same."""
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device = "CPU"
+    c.use_light_tree = True  # render.py: without it Cycles 5.0 was not deterministic
+    c.samples = int(samples)
+    c.use_adaptive_sampling = False
+    c.use_denoising = False  # denoising wipes the dots
+    c.use_animated_seed = False
+    scene.render.threads_mode = "FIXED"
+    scene.render.threads = THREADS
+    scene.render.use_persistent_data = False
+    scene.render.film_transparent = False
+    vl = scene.view_layers[0]
+    vl.use_pass_combined = True
+    vl.use_pass_z = False
+    vl.use_pass_normal = False
+    vl.use_pass_object_index = False
+    ng = bpy.data.node_groups.new("specdepth_ir", "CompositorNodeTree")
+    scene.compositing_node_group = ng
+    scene.render.use_compositing = True
+    rl = ng.nodes.new("CompositorNodeRLayers")
+    fo = ng.nodes.new("CompositorNodeOutputFile")
+    fo.format.media_type = "MULTI_LAYER_IMAGE"
+    fo.format.file_format = "OPEN_EXR_MULTILAYER"
+    fo.format.color_depth = "32"
+    fo.format.exr_codec = "NONE"
+    fo.directory = str(out_dir)
+    fo.file_name = "ir"
+    fo.file_output_items.new("RGBA", "Image")
+    ng.links.new(rl.outputs["Image"], fo.inputs["Image"])
+
+
+def _luminance_rgb(rgb: np.ndarray) -> np.ndarray:
+    return np.asarray(rgb[..., :3], np.float64) @ LUMA
+
+
+def ambient_in_view(color_lum: np.ndarray, color_depth: np.ndarray, color_k: Intrinsics, view_k: Intrinsics,
+                    view_in_color_m) -> np.ndarray:
+    """The colour render's luminance seen from another camera of the same orientation, centre
+    ``view_in_color_m`` in the colour frame: each view pixel takes the colour pixel that sees
+    its surface point (the colour depth, z-buffered into the view); background pixels look up
+    their direction. Parts of the view outside the colour image (the D435's IR imagers see
+    89 deg, its colour camera 69) take the nearest colour border pixel. float64 (view H, W)."""
+    t = np.asarray(view_in_color_m, dtype=np.float64)
+    depth = warp_depth(color_depth, color_k, view_k, t)
+    rays = view_k.rays()
+    has = depth > 0
+    p = rays * np.where(has, depth, 1.0)[..., None]
+    p = np.where(has[..., None], p + t, rays)  # colour-frame points (directions where no surface)
+    zc = np.maximum(p[..., 2], 1e-9)
+    mu = (color_k.fx * p[..., 0] / zc + color_k.cx).astype(np.float32)
+    mv = (color_k.fy * p[..., 1] / zc + color_k.cy).astype(np.float32)
+    return cv2.remap(color_lum.astype(np.float32), mu, mv, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+
+
+def _ambient_source(passes: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(blurred linear luminance, depth with 0 = none) of the colour view, from render_passes'
+    dict ("rgb" linear float, "z" Cycles depth) or a sample's ("color" uint8 sRGB, "depth")."""
+    if "rgb" in passes:
+        lum, z = _luminance_rgb(passes["rgb"]), np.asarray(passes["z"])
+    elif "color" in passes:
+        lum, z = _luminance_rgb(srgb_to_linear(np.asarray(passes["color"]) / 255.0)), np.asarray(passes["depth"])
+    else:
+        raise ValueError(f"passes need 'rgb' and 'z' (render_passes) or 'color' and 'depth' (a sample), "
+                         f"got {sorted(passes)}")
+    depth = np.where(np.isfinite(z) & (z > 0) & (z < BACKGROUND_DEPTH_M), z, 0).astype(np.float32)
+    return cv2.GaussianBlur(lum.astype(np.float32), (0, 0), AMBIENT_BLUR_PX), depth
+
+
+def _luminance(channels: dict) -> np.ndarray:
+    rgb = []
+    for c in "RGB":
+        hits = [k for k in channels if k.endswith(f"Image.{c}")]
+        if not hits:
+            raise RuntimeError(f"IR render: channel Image.{c} missing (channels: {sorted(channels)})")
+        rgb.append(channels[hits[0]].astype(np.float64))
+    return LUMA[0] * rgb[0] + LUMA[1] * rgb[1] + LUMA[2] * rgb[2]
+
+
+def ir_seed(description: dict, seed: int | None = None) -> int:
+    """The IR pair's seed: ``seed`` if given, else from the description's (seed, index)."""
+    return cycles_seed(description) if seed is None else int(seed)
+
+
+def expose(left: np.ndarray, right: np.ndarray, seed: int, noise: IRNoise = IRNoise()):
+    """Linear luminance pair -> uint8 pair: one auto-exposure gain for both views, shot-like
+    Gaussian noise (variance read² + I / conversion, I in DN), rounding, clipping."""
+    ref = np.percentile(np.concatenate([left.ravel(), right.ravel()]), noise.exposure_percentile)
+    gain = noise.exposure_target_dn / max(float(ref), 1e-6)
+    rng = np.random.default_rng([int(seed), 0x12])
+    out = []
+    for img in (left, right):
+        dn = np.maximum(img * gain, 0.0)
+        sigma = np.sqrt(noise.read_dn**2 + dn / noise.conversion)
+        dn = dn + sigma * rng.standard_normal(dn.shape)
+        out.append(np.clip(np.round(dn), 0, 255).astype(np.uint8))
+    return out[0], out[1]
+
+
+def render_ir_pair(handles, description: dict, rig: D435Rig = D435Rig(), samples: int | None = None,
+                   seed: int | None = None, *, passes: dict | None = None, pattern: DotPattern = DotPattern(),
+                   ambient: float = AMBIENT_IR, noise: IRNoise = IRNoise(),
+                   projector_power_w: float = PROJECTOR_POWER_W) -> tuple[np.ndarray, np.ndarray]:
+    """Render the D435's left and right IR views of the built scene ``handles``.
+
+    Args:
+        handles: what :func:`~specdepth.scene.blender.render.render_passes` returned (the
+            scene still alive in bpy; the colour render already done).
+        description: the scene description it was built from (camera pose, preset, seed).
+        rig: the stereo rig (offsets in the colour camera frame).
+        samples: Cycles samples per pixel; default the description's render samples.
+        seed: the pair's seed (Cycles and sensor noise); default from (seed, index), so the
+            same description gives the same bytes.
+        passes: the colour view, either render_passes' dict (``"rgb"`` linear float, ``"z"``
+            depth pass) or a sample's (``"color"`` uint8 sRGB, ``"depth"`` metres, 0 = none):
+            the ambient IR is then reprojected from it (recommended, see the module notes);
+            None renders the dimmed lights in Cycles instead (noisier: 21 vs 6 DN RMS).
+        pattern, ambient, noise, projector_power_w: the projector image, the ambient scale,
+            exposure and sensor noise, the projector's power (module notes).
+
+    Returns:
+        (ir_left, ir_right): uint8 (H, W) each, the IR imagers' pixels
+        (:func:`~specdepth.sensor.d435.ir_intrinsics` of the colour camera and preset).
+    """
+    scene = handles.scene
+    cam = description["camera"]
+    k = cam["intrinsics"]
+    color_k = Intrinsics(*(k[key] for key in ("width", "height", "fx", "fy", "cx", "cy")))
+    ir_k = ir_intrinsics(color_k, cam.get("preset"))
+    r = camera_rotation(cam)  # world-from-camera, OpenCV axes
+    pos = np.asarray(cam["position"], float)
+    look = np.asarray(cam["look_at"], float)
+    seed = ir_seed(description, seed)
+    samples = int(description["render"]["samples"] if samples is None else samples)
+
+    m = np.eye(4)
+    m[:3, :3] = r @ np.diag([1.0, -1.0, -1.0])  # Blender axes
+    m[:3, 3] = pos + r @ rig.projector_in_color_m
+    projector = add_projector(scene, Matrix(m.tolist()), ir_k, pattern, projector_power_w)
+    reproject = passes is not None
+    dim_ambient(scene, 0.0 if reproject else ambient, keep=(projector,))
+    if reproject:
+        color_lum, color_depth = _ambient_source(passes)
+        if color_depth.shape != color_k.shape:
+            raise ValueError(f"passes are {color_depth.shape}, the colour camera {color_k.shape}")
+
+    old_camera = scene.camera
+    old_res = (scene.render.resolution_x, scene.render.resolution_y)
+    views = []
+    try:
+        with tempfile.TemporaryDirectory(prefix="specdepth-ir-") as work:
+            work = Path(work)
+            _configure_ir_render(scene, samples, work)
+            for i, offset in enumerate((np.asarray(rig.left_ir_in_color_m, float), rig.right_ir_in_color_m)):
+                shift = r @ offset  # along the camera's x axis, in world coordinates
+                make_camera({"intrinsics": ir_k.to_dict(), "position": (pos + shift).tolist(),
+                             "look_at": (look + shift).tolist(), "up": cam["up"]})
+                scene.cycles.seed = int((seed * 2 + 1 + i) % (2**31 - 1))
+                for f in work.glob("*.exr"):
+                    f.unlink()
+                bpy.ops.render.render(write_still=False)
+                files = sorted(work.glob("*.exr"))
+                if not files:
+                    raise RuntimeError(f"Blender wrote no IR EXR into {work}")
+                lum = _luminance(read_exr(files[0]))
+                if lum.shape != ir_k.shape:
+                    raise RuntimeError(f"IR render is {lum.shape}, expected {ir_k.shape}")
+                if reproject:
+                    lum = lum + ambient * ambient_in_view(color_lum, color_depth, color_k, ir_k, offset)
+                views.append(lum)
+    finally:
+        scene.camera = old_camera
+        scene.render.resolution_x, scene.render.resolution_y = old_res
+    return expose(views[0], views[1], seed, noise)
