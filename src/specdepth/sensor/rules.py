@@ -395,7 +395,7 @@ def _disc(radius_px: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
-def _material_tables(scene: dict | None):
+def material_tables(scene: dict | None):
     """(metallic, roughness) per mask id, float32 (256,): id 0 is the table."""
     metallic = np.full(256, _MATTE["metallic"], np.float32)
     roughness = np.full(256, _MATTE["roughness"], np.float32)
@@ -576,7 +576,7 @@ def simulate_rules_layers(sample: dict, rig: D435Rig = D435Rig(), params: RulesP
     layers["fattened"], layers["thinned"] = fattened, thinned
 
     # 6. specular surfaces: mirrors show a virtual image, glossy highlights blind the matcher
-    met_lut, rough_lut = _material_tables(scene)
+    met_lut, rough_lut = material_tables(scene)
     ids = np.where(surface, mask, 0).astype(np.intp)
     if scene.get("mode") == "material":  # its mask is 255 on the one object (pass_index 1)
         ids = np.where(ids > 0, 1, 0)

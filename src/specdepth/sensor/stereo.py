@@ -59,6 +59,13 @@ class SGBMParams:
     #: left (flipped images) and a left pixel is kept only if the right pixel it lands on
     #: matches back within this many pixels; 0 disables it (one SGBM run less).
     lr_check_px: float = 1.0
+    #: The D435's "texture threshold": a left pixel whose block_size window has a standard
+    #: deviation below this (8-bit levels) has no texture to match and is dropped, as the
+    #: camera does. Without it SGBM's smoothness paths fill dark textureless patches (a mirror
+    #: that reflects the dim IR surroundings) with their neighbours' depth. 0 = off. Measured
+    #: on 3 scenes at 848x480 (0 / 3 / 5 / 8 DN): mirror-like pixels missing or > 10 mm off
+    #: 32 / 51 / 66 / 82 %, other surfaces within 1 m valid 99.5 / 98.7 / 96.6 / 91.2 %.
+    texture_threshold_dn: float = 4.0
     #: The best matching cost must beat the second best (beyond ±1 px) by this percentage.
     uniqueness_ratio: int = 10
     #: Speckle filter: connected regions of similar disparity smaller than this fraction of
@@ -161,6 +168,12 @@ def match_disparity(ir_left: np.ndarray, ir_right: np.ndarray, rig: D435Rig = D4
         target = np.clip(np.round(u - disp).astype(np.int64), 0, w - 1)
         d_back = np.take_along_axis(back, target, axis=1)
         disp[(disp > 0) & ((d_back <= 0) | (np.abs(d_back - disp) > params.lr_check_px))] = 0.0
+    if params.texture_threshold_dn > 0:
+        f = left.astype(np.float32)
+        size = (int(params.block_size), int(params.block_size))
+        mean = cv2.boxFilter(f, -1, size, borderType=cv2.BORDER_REFLECT)
+        var = cv2.boxFilter(f * f, -1, size, borderType=cv2.BORDER_REFLECT) - mean * mean
+        disp[var < float(params.texture_threshold_dn) ** 2] = 0.0
     disp[disp > rig.disparity_search_px - 1] = 0.0
     return disp
 

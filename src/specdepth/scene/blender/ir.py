@@ -64,6 +64,7 @@ from specdepth.scene.blender.build import make_camera
 from specdepth.scene.blender.render import BACKGROUND_DEPTH_M, THREADS, cycles_seed
 from specdepth.scene.description import camera_rotation
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
+from specdepth.sensor.rules import material_tables, mirror_strength
 from specdepth.sensor.warp import warp_depth
 
 #: Scale of the ambient IR: world, lights and emitters of the colour render are multiplied by it.
@@ -293,17 +294,32 @@ def ambient_in_view(color_lum: np.ndarray, color_depth: np.ndarray, color_k: Int
                      borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
 
 
-def _ambient_source(passes: dict) -> tuple[np.ndarray, np.ndarray]:
+def _ambient_source(passes: dict, description: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(blurred linear luminance, depth with 0 = none) of the colour view, from render_passes'
-    dict ("rgb" linear float, "z" Cycles depth) or a sample's ("color" uint8 sRGB, "depth")."""
+    dict ("rgb" linear float, "z" Cycles depth, "index") or a sample's ("color" uint8 sRGB,
+    "depth", "mask").
+
+    Mirror-like surfaces get no reprojected ambient (× 1 − mirror strength of their material,
+    :func:`~specdepth.sensor.rules.mirror_strength`): what a mirror shows is the reflected
+    scene, whose parallax is the reflected surface's, not the mirror's; pinned to the mirror's
+    own depth it would be texture that matches at the right depth (measured: a mirror box at
+    848x480 came out 96 % valid and correct). The projector's dots it reflects are rendered."""
     if "rgb" in passes:
         lum, z = _luminance_rgb(passes["rgb"]), np.asarray(passes["z"])
+        ids = passes.get("index")
     elif "color" in passes:
         lum, z = _luminance_rgb(srgb_to_linear(np.asarray(passes["color"]) / 255.0)), np.asarray(passes["depth"])
+        ids = passes.get("mask")
     else:
         raise ValueError(f"passes need 'rgb' and 'z' (render_passes) or 'color' and 'depth' (a sample), "
                          f"got {sorted(passes)}")
     depth = np.where(np.isfinite(z) & (z > 0) & (z < BACKGROUND_DEPTH_M), z, 0).astype(np.float32)
+    if ids is not None and description is not None:
+        ids = np.clip(np.round(np.nan_to_num(np.asarray(ids, dtype=np.float64))), 0, 255).astype(np.intp)
+        if description.get("mode") == "material":
+            ids = np.where(ids > 0, 1, 0)  # a material sample's mask is binary (255)
+        metallic, roughness = material_tables(description)
+        lum = lum * (1.0 - mirror_strength(metallic, roughness))[ids]
     return cv2.GaussianBlur(lum.astype(np.float32), (0, 0), AMBIENT_BLUR_PX), depth
 
 
@@ -380,7 +396,7 @@ def render_ir_pair(handles, description: dict, rig: D435Rig = D435Rig(), samples
     reproject = passes is not None
     dim_ambient(scene, 0.0 if reproject else ambient, keep=(projector,))
     if reproject:
-        color_lum, color_depth = _ambient_source(passes)
+        color_lum, color_depth = _ambient_source(passes, description)
         if color_depth.shape != color_k.shape:
             raise ValueError(f"passes are {color_depth.shape}, the colour camera {color_k.shape}")
 
