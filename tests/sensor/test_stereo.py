@@ -333,3 +333,29 @@ def test_ambient_source_takes_passes_or_a_sample():
     np.testing.assert_allclose(lum_p, lum_s, atol=3e-3)  # 8-bit sRGB steps
     with pytest.raises(ValueError):
         _ambient_source({"normals": z})
+
+
+def test_holes_and_wrong_depth_gather_at_silhouettes(rendered):
+    """Issue 4: holes and mixed depth concentrate in a band around silhouettes."""
+    import cv2
+
+    from specdepth.scene.blender.render import boundaries
+
+    from specdepth.sensor import visible_from
+
+    d, left, right, gt, ids = rendered["matte"]
+    raw, _, ir_k = _raw_and_measurable(d, left, right, gt, ids)
+    k = d["camera"]["intrinsics"]
+    color_k = Intrinsics(*(k[key] for key in ("width", "height", "fx", "fy", "cx", "cy")))
+    seen = gt > 0  # by both imagers and the projector: occlusion and shadow are other rules
+    for origin in (RIG.left_ir_in_color_m, RIG.right_ir_in_color_m, RIG.projector_in_color_m):
+        seen &= visible_from(gt, color_k, ir_k, origin)
+    seen[:4], seen[-4:], seen[:, :4], seen[:, -4:] = False, False, False, False
+    edge = boundaries(gt, ids)
+    band = (cv2.dilate(edge.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0) & seen
+    away = seen & ~(cv2.dilate(edge.astype(np.uint8), np.ones((15, 15), np.uint8)) > 0)
+    bad = (raw == 0) | (np.abs(raw - gt) > 0.01)
+    rate_band, rate_away = bad[band].mean(), bad[away].mean()
+    print(f"stereo: missing or > 10 mm off in the 3-px silhouette band {rate_band:.3f}, away {rate_away:.3f}")
+    # measured: 0.379 in the band, 0.024 away
+    assert band.sum() > 300 and rate_band >= 3 * rate_away and rate_band > 0.1
