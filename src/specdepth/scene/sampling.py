@@ -20,7 +20,7 @@ from specdepth.scene.description import FORMAT, validate_description
 from specdepth.scene.presets import fov_deg
 from specdepth.scene.settings import SamplingSettings
 
-GENERATOR_VERSION = "specdepth.scene.sampling/3"
+GENERATOR_VERSION = "specdepth.scene.sampling/4"
 
 # Physics of the settle (recorded in each description's ``physics``; the Blender layer's
 # build.settle runs them). Bullet has no rolling resistance: with the description's damping

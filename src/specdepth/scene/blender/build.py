@@ -413,25 +413,25 @@ def make_light(name: str, light: dict) -> "bpy.types.Object":
         obj.location = light["position"]
         if "look_at" in light:
             _aim(obj, light["look_at"])
-    elif kind in ("sphere", "plane"):  # emissive meshes
-        bm = bmesh.new()
+    elif kind in ("sphere", "plane"):
+        # Emitters: Blender lights rather than emissive meshes. Mesh emitters made Cycles 5.0
+        # render differently in fresh processes without the light tree (its mesh-light
+        # distribution), and cost more. Power matches an emission shader of strength S on the
+        # same surface: P = pi * S * area (measured: mesh / light brightness 3.21-3.24 at
+        # P = S * area, i.e. pi within the 64-sample noise).
         size = light.get("size_m", 0.5)
+        strength = light.get("emission_strength", 5.0)
         if kind == "sphere":
-            bmesh.ops.create_uvsphere(bm, u_segments=16, v_segments=8, radius=size / 2)
+            data = bpy.data.lights.new(name, "POINT")
+            data.shadow_soft_size = size / 2
+            area = 4.0 * math.pi * (size / 2) ** 2
         else:
-            bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=size / 2)
-        mesh = bpy.data.meshes.new(name)
-        bm.to_mesh(mesh)
-        bm.free()
-        mat = bpy.data.materials.new(name)
-        nt = mat.node_tree
-        nt.nodes.remove(nt.nodes["Principled BSDF"])
-        em = nt.nodes.new("ShaderNodeEmission")
-        em.inputs["Color"].default_value = (*color, 1.0)
-        em.inputs["Strength"].default_value = light.get("emission_strength", 5.0)
-        nt.links.new(em.outputs["Emission"], nt.nodes["Material Output"].inputs["Surface"])
-        mesh.materials.append(mat)
-        obj = bpy.data.objects.new(name, mesh)
+            data = bpy.data.lights.new(name, "AREA")
+            data.size = size
+            area = size * size
+        data.color = color
+        data.energy = math.pi * strength * area
+        obj = bpy.data.objects.new(name, data)
         obj.location = light["position"]
         _aim(obj, light.get("look_at", [0.0, 0.0, 0.0]))
     else:

@@ -75,13 +75,14 @@ def _configure_render(scene, description: dict, pass_dir: Path) -> None:
     c.samples = int(r["samples"])
     c.use_adaptive_sampling = False  # measured: no gain at 16 samples (threshold 0.01 / 0.02)
     # Cost settings (256x256, 16 samples, denoise; CPU-s of the render, 3 default scenes):
-    # light tree off 6.83 -> 5.35 (but see below), then the denoiser's FAST prefilter (colour
-    # and the albedo / normal guides denoised together instead of the guides first) 5.35 ->
-    # 3.91. sRGB RMSE against a 64-sample render, 0-255 scale: default 2.34, both 2.86.
-    # The light tree stays on: without it Cycles 5.0 rendered the same description differently
-    # in 4 of 5 fresh processes (2 spp, 32x32: pixels up to 209 levels apart), breaking the
-    # byte-identical samples the generator promises, although it was 1.5 CPU-s cheaper.
-    c.use_light_tree = True
+    # light tree off 6.83 -> 5.35, then the denoiser's FAST prefilter (colour and the albedo /
+    # normal guides denoised together instead of the guides first) 5.35 -> 3.91. sRGB RMSE
+    # against a 64-sample render, 0-255 scale: default 2.34, both 2.86.
+    # Without the light tree, Cycles 5.0 rendered scenes with emissive *meshes* differently in
+    # fresh processes (pixels up to 209 levels apart); since the emitters are Blender lights
+    # (build.make_light), 14 scenes of every environment kind gave identical bytes in 3 fresh
+    # processes each.
+    c.use_light_tree = False
     c.use_denoising = bool(r["denoise"])
     if r["denoise"]:
         c.denoiser = "OPENIMAGEDENOISE"
