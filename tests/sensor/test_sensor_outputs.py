@@ -62,3 +62,17 @@ def test_sensor_bad_input_is_one_line_exit_2(tmp_path, capfd):
         assert main(["sensor", *args]) == 2, args
         err = capfd.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("specdepth: error:"), err
+
+
+@needs_bpy
+def test_contact_sheet_shows_the_raw_depth(tmp_path):
+    from specdepth.cli.show import load_panels
+
+    out = tmp_path / "ds"
+    assert main(["generate", str(out), *ARGS[:1], "1", *ARGS[2:], "--sensor", "rules"]) == 0
+    panels, _ = load_panels(out / "000000", raw=True)
+    assert len(panels) == 6
+    raw = _raw(out / "000000")
+    assert (panels[5][raw == 0] == 0).all() and (panels[5][raw > 0].max(axis=-1) > 0).all()
+    assert main(["show", str(out), "-o", str(tmp_path / "sheet.png")]) == 0
+    assert cv2.imread(str(tmp_path / "sheet.png")) is not None

@@ -1,7 +1,9 @@
 """``specdepth show``: a contact sheet of a generated dataset, for looking at it.
 
 One row per sample: colour | depth (colourised on the sample's own range, stated in metres) |
-normals ((n + 1) / 2 as RGB) | boundary | mask (instance ids, colourised; 0 = black).
+normals ((n + 1) / 2 as RGB) | boundary | mask (instance ids, colourised; 0 = black), and
+when the dataset carries the D435 simulation, its raw depth (on the ground truth's range;
+black = no depth).
 """
 
 from __future__ import annotations
@@ -39,8 +41,10 @@ def _mask_rgb(ids: np.ndarray) -> np.ndarray:
     return rgb
 
 
-def load_panels(folder: Path) -> tuple[list[np.ndarray], str]:
-    """(the five RGB uint8 panels, depth-range label) of one sample folder."""
+def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]:
+    """(the RGB uint8 panels of COLUMNS, plus the raw depth's with ``raw``, depth-range label)
+    of one sample folder."""
+    from specdepth.io import read_depth
     from specdepth.scene.sample import read_sample
     from specdepth.viz import colorize_depth, depth_range
 
@@ -50,6 +54,10 @@ def load_panels(folder: Path) -> tuple[list[np.ndarray], str]:
               np.clip((s["normals"] + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8),
               np.repeat(s["boundary"][..., None], 3, axis=2),
               _mask_rgb(s["mask"])]
+    if raw:
+        path = folder / "raw_depth.png"
+        raw_depth = read_depth(path) if path.exists() else np.zeros_like(s["depth"])
+        panels.append(colorize_depth(raw_depth, near, far))
     return panels, f"{near:.2f}-{far:.2f} m"
 
 
@@ -61,15 +69,17 @@ def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
 
     from specdepth.io.atomic import atomic_write
 
-    rows = [(i, *load_panels(sample_dir(dataset, i))) for i in indices]
+    raw = any((sample_dir(dataset, i) / "raw_depth.png").exists() for i in indices)
+    columns = COLUMNS + (("D435 raw",) if raw else ())
+    rows = [(i, *load_panels(sample_dir(dataset, i), raw)) for i in indices]
     h, w = rows[0][1][0].shape[:2]
     cell_h = PANEL_IN * h / w
-    fig, axes = plt.subplots(len(rows), len(COLUMNS), squeeze=False,
-                             figsize=(PANEL_IN * len(COLUMNS) + 0.5, cell_h * len(rows) + 0.5 + 0.25 * len(rows)),
+    fig, axes = plt.subplots(len(rows), len(columns), squeeze=False,
+                             figsize=(PANEL_IN * len(columns) + 0.5, cell_h * len(rows) + 0.5 + 0.25 * len(rows)),
                              gridspec_kw={"left": 0.08, "right": 0.99, "bottom": 0.01, "top": 0.99, "wspace": 0.04,
                                           "hspace": 0.25})
     for r, (index, panels, depth_label) in enumerate(rows):
-        for c, (ax, name, image) in enumerate(zip(axes[r], COLUMNS, panels)):
+        for c, (ax, name, image) in enumerate(zip(axes[r], columns, panels)):
             ax.imshow(image, interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
