@@ -1,0 +1,145 @@
+"""``specdepth eval-nets``: score trained normal/boundary networks on a generated dataset and,
+optionally, on ClearGrasp's real D435 frames (ground-truth normals).
+
+Normals: mean, median, % below 11.25/22.5/30 degrees, pooled over pixels and averaged per image.
+Boundaries: precision/recall/F1 at 2 px tolerance (threshold 0.5), ODS and OIS F. Definitions:
+:mod:`specdepth.eval.metrics`. ``.onnx`` weights run with ONNX Runtime (no PyTorch needed).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from specdepth.errors import InputError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval-nets", help="metrics of trained normal/boundary networks on a dataset (and ClearGrasp real frames)",
+        description="Run the networks on every sample of --data at its stored size and report normal angle errors "
+                    "(pooled and per image) and boundary P/R/F1 at 2 px and ODS F; with --cleargrasp also normal "
+                    "errors on ClearGrasp's real D435 frames (all pixels and inside the object masks).")
+    p.add_argument("--weights", type=Path, action="append", required=True, metavar="W",
+                   help="<name>.safetensors or <name>.onnx with its model card; give it twice for a normals and a "
+                        "boundaries network")
+    p.add_argument("--data", type=Path, metavar="DIR", help="dataset folder (specdepth generate output)")
+    p.add_argument("--cleargrasp", type=Path, metavar="DIR",
+                   help="ClearGrasp folder (N-transparent-rgb-img.jpg, N-normals.exr, N-mask.png)")
+    p.add_argument("--cleargrasp-size", default="424x240", metavar="WxH",
+                   help="resize ClearGrasp frames to WxH before inference, or 'native' (default 424x240, the thesis' D435 "
+                        "stream)")
+    p.add_argument("--backend", choices=("auto", "torch", "onnx"), default="auto",
+                   help="auto: ONNX Runtime for .onnx, PyTorch for .safetensors")
+    p.add_argument("--bf16", action="store_true", help="PyTorch backend: bfloat16 autocast + channels_last")
+    p.add_argument("--threads", type=int, default=None, metavar="T", help="inference threads")
+    p.add_argument("--max-samples", type=int, default=None, metavar="N", help="only the first N samples of --data")
+    p.add_argument("--per-image", action="store_true", help="also write per-image rows into the JSON")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write all results to this JSON file")
+    p.set_defaults(run=run)
+
+
+def _predictor(args):
+    from specdepth.nets.predict import CombinedPredictor, load_predictor
+
+    normals = boundary = None
+    for path in args.weights:
+        predictor = load_predictor(path, args.backend, bf16=args.bf16, threads=args.threads)
+        if "normals" in predictor.outputs and normals is None:
+            normals = predictor
+        if "boundary" in predictor.outputs and boundary is None:
+            boundary = predictor
+    if normals is boundary:
+        return normals, normals.outputs
+    combined = CombinedPredictor(normals, boundary)
+    return combined, combined.outputs
+
+
+def run(args: argparse.Namespace) -> int:
+    from specdepth.cli.console import console
+    from specdepth.jsonfile import write_json
+
+    if args.data is None and args.cleargrasp is None:
+        raise InputError("give --data DIR and/or --cleargrasp DIR to evaluate on")
+    if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
+        raise InputError(f"{args.json}: {'is a folder' if args.json.is_dir() else 'its folder does not exist'}; "
+                         "give a JSON file path")
+    size = None
+    if args.cleargrasp is not None and args.cleargrasp_size != "native":
+        from specdepth.nets.config import parse_resolution
+
+        size = parse_resolution(args.cleargrasp_size)
+    folders = None
+    if args.data is not None:
+        from specdepth.nets.samples import find_samples
+
+        folders = find_samples(args.data, None, args.max_samples)  # the folder is checked before loading networks
+    predictor, outputs = _predictor(args)
+    report: dict = {"weights": [str(p) for p in args.weights], "outputs": list(outputs)}
+    if folders is not None:
+        from specdepth.nets.evaluate import evaluate_folders
+        from specdepth.nets.samples import find_samples
+
+        task = "joint" if set(outputs) == {"normals", "boundary"} else ("normals" if "normals" in outputs else "boundaries")
+        folders = find_samples(args.data, task, args.max_samples)
+        from rich.progress import Progress
+
+        with Progress(console=console, transient=True) as progress:
+            bar = progress.add_task(f"evaluating {len(folders)} samples", total=len(folders))
+            metrics = evaluate_folders(predictor.predict, folders, outputs,
+                                       progress=lambda i: progress.update(bar, completed=i))
+        report["data"] = {"path": str(args.data), "samples": len(folders), **metrics.result(per_image=args.per_image)}
+        _print_dataset(console, report["data"])
+    if args.cleargrasp is not None:
+        if "normals" not in outputs:
+            raise InputError("--cleargrasp scores normals; give a normals or joint network")
+        from specdepth.nets.evaluate import evaluate_cleargrasp
+
+        report["cleargrasp"] = evaluate_cleargrasp(predictor.predict, args.cleargrasp, size)
+        _print_cleargrasp(console, report["cleargrasp"])
+    if args.json is not None:
+        write_json(args.json, report)
+        console.print(f"results: [bold]{args.json}[/bold]")
+    return 0
+
+
+def _normal_row(table, label: str, m: dict) -> None:
+    table.add_row(label, *(f"{m[k]:.2f}" for k in ("mean", "median", "pct_11_25", "pct_22_5", "pct_30")))
+
+
+def _normal_table(title: str):
+    from rich.table import Table
+
+    table = Table(title=title)
+    for col in ("", "mean °", "median °", "< 11.25° %", "< 22.5° %", "< 30° %"):
+        table.add_column(col, justify="right")
+    return table
+
+
+def _print_dataset(console, data: dict) -> None:
+    from rich.table import Table
+
+    if "normals" in data:
+        table = _normal_table(f"normals, {data['samples']} samples")
+        _normal_row(table, "pooled over pixels", data["normals"]["pooled"])
+        _normal_row(table, "mean over images", data["normals"]["per_image_mean"])
+        console.print(table)
+    if "boundaries" in data:
+        b = data["boundaries"]
+        table = Table(title=f"boundaries, {data['samples']} samples, {b['tolerance_px']:g} px tolerance")
+        for col in ("", "precision", "recall", "F1"):
+            table.add_column(col, justify="right")
+        for label, m in ((f"pooled, threshold {b['threshold']:g}", b["pooled"]), ("mean over images", b["per_image_mean"])):
+            table.add_row(label, f"{m['precision']:.3f}", f"{m['recall']:.3f}", f"{m['f1']:.3f}")
+        table.add_row(f"ODS (threshold {b['ods_threshold']:.2f})", f"{b['ods_precision']:.3f}", f"{b['ods_recall']:.3f}",
+                      f"{b['ods_f']:.3f}")
+        table.add_row("OIS", "", "", f"{b['ois_f']:.3f}")
+        console.print(table)
+
+
+def _print_cleargrasp(console, cg: dict) -> None:
+    table = _normal_table(f"ClearGrasp real D435, {cg['frames']} frames at {cg['size']}")
+    _normal_row(table, "all pixels, pooled", cg["all_pixels"]["pooled"])
+    if "inside_mask" in cg:
+        _normal_row(table, "objects, pooled", cg["inside_mask"]["pooled"])
+    console.print(table)

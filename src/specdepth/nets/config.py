@@ -1,0 +1,173 @@
+"""The training configuration: one typed dataclass, saved resolved as ``RUN_DIR/config.json``.
+
+"Resolved" means that everything chosen at run time is written down too: the input
+normalisation computed from the training set (``mean``/``std``), the number of samples found,
+the versions. A run is reproduced from its config.json alone (``specdepth train --resume``
+reads it back).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from specdepth.errors import InputError
+from specdepth.nets import ARCHS, TASKS
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+NORMALIZATIONS = ("dataset", "imagenet")
+CONFIG_FORMAT = "specdepth.nets.train-config/1"
+
+
+@dataclass
+class Augment:
+    """Training augmentation (thesis III.3): Gaussian blur for every task, colour jitter
+    (brightness, contrast, saturation, hue, as torchvision's ColorJitter factors) for boundaries.
+    ``hflip`` mirrors image and maps (negating the normals' x), exact for a centred principal
+    point. All drawn from numpy.random.default_rng((seed, epoch, sample index))."""
+
+    blur_p: float = 0.5
+    blur_sigma: tuple[float, float] = (0.1, 2.0)  # pixels at the training resolution
+    jitter: bool | None = None  # None: on for boundaries and joint, off for normals (thesis)
+    brightness: float = 0.2
+    contrast: float = 0.2
+    saturation: float = 0.2
+    hue: float = 0.05  # fraction of the hue circle
+    hflip: bool = True
+    random_crop: bool = True  # crop position random (else centred) when the aspect ratio differs
+
+
+@dataclass
+class TrainConfig:
+    """Everything one training run depends on. Paths are stored as given (strings)."""
+
+    task: str = "normals"
+    data: str = ""
+    output: str = ""
+    val: str | None = None
+    arch: str = "unet"
+    encoder: str = "resnet18"
+    joint_decoder: str = "shared"
+    decoder_channels: list[int] | int | None = None  # None: smp's defaults
+    resolution: tuple[int, int] = (256, 256)  # training (width, height), multiples of the stride
+    epochs: int = 10
+    batch: int = 8  # per process
+    lr: float = 1e-4
+    lr_factor: float = 0.1  # ReduceLROnPlateau
+    lr_patience: int = 2  # epochs without improvement before the factor applies
+    workers: int = 2
+    seed: int = 0
+    bf16: bool = False  # autocast to bfloat16 (CPU with AMX, or CUDA)
+    channels_last: bool = False
+    threads: int | None = None  # torch intra-op threads on CPU (None: torch's default)
+    device: str = "auto"  # auto: cuda:<LOCAL_RANK> when available, else cpu
+    normal_loss: str = "cosine"
+    boundary_weight: float = 10.0
+    boundary_loss_weight: float = 1.0  # joint: loss = normal + this x boundary
+    normalization: str = "dataset"
+    mean: list[float] | None = None  # resolved: input normalisation actually used
+    std: list[float] | None = None
+    stats_images: int = 256  # training images (evenly spaced) for the dataset mean/std
+    max_samples: int | None = None  # use only the first N training samples
+    augment: Augment = field(default_factory=Augment)
+    # Optional second stage (thesis III.3.1): more epochs on a second dataset at a lower lr.
+    stage2_data: str | None = None
+    stage2_epochs: int = 0
+    stage2_lr: float = 1e-5
+    name: str | None = None  # weights file name; default "<task>-<arch>-<encoder>"
+    progress: bool = True
+    # resolved at the start of the run
+    train_samples: int | None = None
+    val_samples: int | None = None
+    stage2_samples: int | None = None
+    versions: dict = field(default_factory=dict)
+    format: str = CONFIG_FORMAT
+
+    @property
+    def weights_name(self) -> str:
+        return self.name or f"{self.task}-{self.arch}-{self.encoder}"
+
+    @property
+    def total_epochs(self) -> int:
+        return self.epochs + (self.stage2_epochs if self.stage2_data else 0)
+
+    def jitter_on(self) -> bool:
+        return self.augment.jitter if self.augment.jitter is not None else self.task != "normals"
+
+    def check(self) -> None:
+        """Raise InputError for values no run can use (paths are checked when opened)."""
+        problems = []
+        if self.task not in TASKS:
+            problems.append(f"task must be one of {', '.join(TASKS)}, got {self.task!r}")
+        if self.arch not in ARCHS:
+            problems.append(f"arch must be one of {', '.join(ARCHS)}, got {self.arch!r}")
+        if self.normalization not in NORMALIZATIONS:
+            problems.append(f"normalization must be one of {', '.join(NORMALIZATIONS)}, got {self.normalization!r}")
+        stride = 32 if self.arch == "unet" else 8
+        w, h = self.resolution
+        if w <= 0 or h <= 0 or w % stride or h % stride:
+            problems.append(f"resolution {w}x{h}: width and height must be positive multiples of {stride} for {self.arch}")
+        if self.epochs < 0 or self.stage2_epochs < 0:
+            problems.append("epochs must not be negative")
+        if self.batch < 1:
+            problems.append(f"batch must be >= 1, got {self.batch}")
+        if self.arch == "deeplabv3" and self.batch < 2:
+            problems.append("deeplabv3 needs --batch >= 2 in training (BatchNorm on its 1x1 pooled features)")
+        if not self.lr > 0 or not self.stage2_lr > 0:
+            problems.append("learning rates must be positive")
+        if self.workers < 0:
+            problems.append(f"workers must be >= 0, got {self.workers}")
+        if self.normal_loss not in ("cosine", "angle"):
+            problems.append(f"normal loss must be cosine or angle, got {self.normal_loss!r}")
+        if self.max_samples is not None and self.max_samples < 1:
+            problems.append(f"max samples must be >= 1, got {self.max_samples}")
+        if problems:
+            raise InputError("; ".join(problems))
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["resolution"] = list(self.resolution)
+        d["augment"]["blur_sigma"] = list(self.augment.blur_sigma)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> TrainConfig:
+        if not isinstance(data, dict) or data.get("format") != CONFIG_FORMAT:
+            raise InputError(f"{source}: not a specdepth training config ({CONFIG_FORMAT})")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise InputError(f"{source}: unknown config keys {unknown}")
+        data = dict(data)
+        aug = dict(data.pop("augment", {}) or {})
+        if "blur_sigma" in aug:
+            aug["blur_sigma"] = tuple(aug["blur_sigma"])
+        cfg = cls(**data, augment=Augment(**aug))
+        cfg.resolution = tuple(cfg.resolution)
+        return cfg
+
+    def save(self, path: str | Path) -> None:
+        from specdepth.jsonfile import write_json
+
+        write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | Path) -> TrainConfig:
+        from specdepth.jsonfile import read_json
+
+        return cls.from_dict(read_json(path, "a specdepth training config.json"), str(path))
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    """"256" -> (256, 256); "448x256" -> (448, 256) as (width, height)."""
+    try:
+        parts = [int(p) for p in text.lower().split("x")]
+    except ValueError:
+        parts = []
+    if len(parts) == 1:
+        parts = parts * 2
+    if len(parts) != 2 or min(parts) <= 0:
+        raise InputError(f"resolution {text!r}: give S (square) or WxH in pixels, e.g. 256 or 448x256")
+    return parts[0], parts[1]

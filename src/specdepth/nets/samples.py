@@ -1,0 +1,134 @@
+"""Sample folders of ``specdepth generate`` as numpy arrays, and their crop/resize to a
+network's resolution — torch-free, so evaluation with ONNX Runtime runs on the core install.
+:mod:`specdepth.nets.data` builds the training Dataset on top (see its docstring for the
+geometry and the files read).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from specdepth.errors import InputError
+
+COLOR_FILE, NORMALS_FILE, BOUNDARY_FILE = "color.png", "normals.exr", "boundary.png"
+NEEDS = {"normals": (COLOR_FILE, NORMALS_FILE), "boundaries": (COLOR_FILE, BOUNDARY_FILE),
+         "joint": (COLOR_FILE, NORMALS_FILE, BOUNDARY_FILE), None: (COLOR_FILE,)}
+
+
+def find_samples(root: str | Path, task: str | None = "joint", limit: int | None = None) -> list[Path]:
+    """Sample folders of dataset ``root`` in index order, each holding the files ``task`` needs
+    (None: colour only).
+
+    Raises InputError for a missing folder, no samples, or a sample that lacks a file."""
+    from specdepth.scene.dataset import present_indices, sample_dir
+
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(f"{root}: {'not a folder' if root.exists() else 'folder not found'}; pass a dataset folder "
+                         "made by specdepth generate")
+    folders = [sample_dir(root, i) for i in present_indices(root)]
+    if limit is not None:
+        folders = folders[:limit]
+    if not folders:
+        raise InputError(f"{root}: no sample folders (000000, 000001, ...); make some with specdepth generate")
+    for folder in folders:
+        missing = [name for name in NEEDS[task] if not (folder / name).is_file()]
+        if missing:
+            raise InputError(f"{folder}: missing {', '.join(missing)}; the {task or 'colour'} task needs "
+                             f"{', '.join(NEEDS[task])}")
+    return folders
+
+
+def read_boundary_png(path: Path) -> np.ndarray:
+    """bool (H, W): the stored boundary mask (255 = boundary; read as value >= half the range)."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise InputError(f"{path}: not readable as an image")
+    if image.ndim == 3:
+        image = image[..., 0]
+    top = 65535 if image.dtype == np.uint16 else 255
+    return image >= (top + 1) // 2
+
+
+def read_item(folder: Path, task: str) -> dict[str, np.ndarray]:
+    """The arrays of one sample that ``task`` needs, at the stored size: color uint8 (H, W, 3),
+    normals float32 (H, W, 3), boundary bool (H, W)."""
+    from specdepth.io import read_color, read_normals
+
+    out = {"color": read_color(folder / COLOR_FILE)}
+    if task in ("normals", "joint"):
+        out["normals"] = read_normals(folder / NORMALS_FILE, out["color"].shape[:2])
+    if task in ("boundaries", "joint"):
+        boundary = read_boundary_png(folder / BOUNDARY_FILE)
+        if boundary.shape != out["color"].shape[:2]:
+            raise InputError(f"{folder / BOUNDARY_FILE}: size differs from {COLOR_FILE}")
+        out["boundary"] = boundary
+    return out
+
+
+def crop_box(height: int, width: int, size: tuple[int, int], rng: np.random.Generator | None) -> tuple[int, int, int, int]:
+    """(top, left, crop_h, crop_w): the largest crop of aspect ratio size = (W, H); random
+    position when ``rng`` is given, else centred."""
+    tw, th = size
+    scale = min(width / tw, height / th)
+    cw, ch = min(width, round(tw * scale)), min(height, round(th * scale))
+    if rng is None:
+        return (height - ch) // 2, (width - cw) // 2, ch, cw
+    return int(rng.integers(0, height - ch + 1)), int(rng.integers(0, width - cw + 1)), ch, cw
+
+
+def _resize(arr: np.ndarray, size: tuple[int, int], kind: str) -> np.ndarray:
+    h, w = arr.shape[:2]
+    if (w, h) == tuple(size):
+        return arr
+    shrink = size[0] < w or size[1] < h
+    if kind == "color":
+        return cv2.resize(arr, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    if kind == "normals":
+        return cv2.resize(arr, size, interpolation=cv2.INTER_NEAREST)
+    if shrink:  # boundary: any boundary pixel in the footprint
+        return cv2.resize(arr.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0
+    return cv2.resize(arr.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0
+
+
+def geometry(item: dict[str, np.ndarray], size: tuple[int, int], rng: np.random.Generator | None,
+             hflip: bool = False) -> dict[str, np.ndarray]:
+    """Crop to the aspect ratio of ``size`` = (W, H), resize, optionally mirror (left-right;
+    normals' x negated)."""
+    h, w = item["color"].shape[:2]
+    top, left, ch, cw = crop_box(h, w, size, rng)
+    out = {}
+    for key, arr in item.items():
+        arr = _resize(arr[top : top + ch, left : left + cw], size, key if key != "boundary" else "boundary")
+        if hflip:
+            arr = arr[:, ::-1]
+            if key == "normals":
+                arr = arr * np.array([-1.0, 1.0, 1.0], dtype=np.float32)
+        out[key] = np.ascontiguousarray(arr)
+    return out
+
+
+def read_color_file(folder: Path) -> np.ndarray:
+    """uint8 (H, W, 3) RGB colour of a sample folder."""
+    from specdepth.io import read_color
+
+    return read_color(folder / COLOR_FILE)
+
+
+def dataset_summary(root: str | Path, samples: int) -> dict:
+    """What a model card records about a training set: path, sample count and, when the folder
+    has a dataset.json, its generator version and settings."""
+    from specdepth.scene.dataset import read_dataset
+
+    info = {"path": str(root), "samples": int(samples)}
+    try:
+        meta = read_dataset(root)
+    except InputError:
+        meta = None
+    if meta:
+        info["generator_version"] = meta.get("generator_version")
+        info["settings"] = meta.get("settings")
+    return info

@@ -1,0 +1,340 @@
+"""The training loop (thesis III.3): Adam (lr 1e-4), ReduceLROnPlateau (x0.1 after 2 epochs
+without improvement of the validation loss — the training loss when there is no validation set),
+the training set reshuffled every epoch, optionally a second stage on a second dataset at a lower
+learning rate.
+
+``RUN_DIR`` after a run::
+
+    config.json                 the resolved TrainConfig (mean/std used, sample counts, versions)
+    log.csv                     one row per epoch: losses, lr, validation metrics, seconds per
+                                step (compute) and per batch waited for data, samples trained on
+    checkpoint.safetensors/.json  last epoch: model + optimiser + scheduler + epoch (no pickle)
+    <name>.safetensors/.json    weights of the best epoch (float16) and their model card
+
+Determinism: initial weights from ``seed``; epoch e's order from torch.randperm with a
+generator seeded by (seed, e); augmentation from (seed, e, index); torch's global RNG (dropout)
+reseeded by (seed, e, rank) at each epoch. So a resumed run repeats the uninterrupted one.
+Under ``torchrun`` (WORLD_SIZE > 1) each process trains on its DistributedSampler share
+(``batch`` is per process) and rank 0 validates and writes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from specdepth.errors import InputError
+from specdepth.nets import distributed
+from specdepth.nets.checkpoint import exists as checkpoint_exists
+from specdepth.nets.checkpoint import load_checkpoint, save_checkpoint
+from specdepth.nets.config import IMAGENET_MEAN, IMAGENET_STD, TrainConfig
+from specdepth.nets.data import SampleDataset, dataset_mean_std, dataset_summary, find_samples
+from specdepth.nets.evaluate import FLAT_KEYS, MapMetrics
+from specdepth.nets.losses import task_loss
+from specdepth.nets.models import build_model
+
+CONFIG_FILE, LOG_FILE = "config.json", "log.csv"
+LOG_COLUMNS = ("epoch", "stage", "lr", "train_loss", "train_normal_loss", "train_boundary_loss", "val_loss") + tuple(
+    f"val_{k}" for k in FLAT_KEYS) + ("best", "epoch_seconds", "step_seconds", "data_seconds", "samples")
+# Options that may differ when a run is resumed; everything else comes from RUN_DIR/config.json.
+RESUMABLE = ("epochs", "stage2_epochs", "workers", "progress", "threads", "device")
+
+
+def seed_for(*parts: int) -> int:
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
+
+
+def _versions() -> dict:
+    import segmentation_models_pytorch as smp
+
+    from specdepth import __version__
+
+    return {"specdepth": __version__, "torch": torch.__version__, "segmentation_models_pytorch": smp.__version__}
+
+
+def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
+    """The config this run uses: on resume RUN_DIR/config.json with the :data:`RESUMABLE`
+    options of ``config``; else ``config`` checked, with its normalisation and sample counts
+    filled in. Raises InputError for a bad option, path or run folder."""
+    run_dir = Path(config.output)
+    if not config.output:
+        raise InputError("no run folder given (-o RUN_DIR)")
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError(f"{run_dir}: the run folder is a file; pass a folder with -o")
+    if resume:
+        if not checkpoint_exists(run_dir) or not (run_dir / CONFIG_FILE).is_file():
+            raise InputError(f"{run_dir}: no run to resume (config.json and checkpoint.json missing); drop --resume to start one")
+        saved = TrainConfig.load(run_dir / CONFIG_FILE)
+        for key in RESUMABLE:
+            setattr(saved, key, getattr(config, key))
+        saved.output = config.output
+        saved.check()
+        return saved
+    if checkpoint_exists(run_dir):
+        raise InputError(f"{run_dir}: holds a run already (checkpoint.json); pass --resume to continue it or choose another -o")
+    config.check()
+    if config.stage2_epochs and not config.stage2_data:
+        raise InputError("--stage2-epochs needs --stage2-data DIR")
+    train_folders = find_samples(config.data, config.task, config.max_samples)
+    config.train_samples = len(train_folders)
+    config.val_samples = len(find_samples(config.val, config.task)) if config.val else None
+    config.stage2_samples = len(find_samples(config.stage2_data, config.task)) if config.stage2_data else None
+    if config.normalization == "imagenet":
+        config.mean, config.std = list(IMAGENET_MEAN), list(IMAGENET_STD)
+    elif config.mean is None or config.std is None:
+        config.mean, config.std = dataset_mean_std(train_folders, config.resolution, config.stats_images)
+    config.versions = _versions()
+    return config
+
+
+class _Log:
+    """log.csv, rewritten whole (atomically) each epoch; rows after the resumed epoch dropped."""
+
+    def __init__(self, path: Path, keep_until: int) -> None:
+        self.path = path
+        self.rows: list[dict] = []
+        if path.is_file() and keep_until > 0:
+            with open(path, newline="") as f:
+                self.rows = [r for r in csv.DictReader(f) if r.get("epoch", "").isdigit() and int(r["epoch"]) <= keep_until]
+
+    def add(self, row: dict) -> None:
+        from specdepth.io.atomic import atomic_write
+
+        self.rows.append({k: _fmt(row.get(k)) for k in LOG_COLUMNS})
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=LOG_COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(self.rows)
+        with atomic_write(self.path) as tmp:
+            tmp.write_text(buf.getvalue())
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.6g}"
+    return str(value)
+
+
+def _progress(enabled: bool):
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    console = Console(stderr=True, highlight=False)
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TextColumn("eta"),
+                        TimeRemainingColumn(), console=console, disable=not enabled)
+    return progress, console
+
+
+def _batches(loader, device: torch.device, channels_last: bool):
+    for batch in loader:
+        out = {k: (v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v) for k, v in batch.items()}
+        if channels_last:
+            out["image"] = out["image"].contiguous(memory_format=torch.channels_last)
+        yield out
+
+
+def validate(model, loader, config: TrainConfig, device: torch.device) -> tuple[float, dict[str, float]]:
+    """(mean validation loss, :meth:`MapMetrics.flat` metrics) of ``model`` over ``loader``."""
+    model.eval()
+    metrics = MapMetrics()
+    total, count = 0.0, 0
+    with torch.no_grad(), torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
+        for batch in _batches(loader, device, config.channels_last):
+            out = model(batch["image"])
+            loss, _ = task_loss(out, batch, config.normal_loss, config.boundary_weight, config.boundary_loss_weight)
+            n = batch["image"].shape[0]
+            total += float(loss) * n
+            count += n
+            if "normals" in out:
+                pred = out["normals"].float().permute(0, 2, 3, 1).cpu().numpy()
+                truth = batch["normals"].permute(0, 2, 3, 1).cpu().numpy()
+                for i in range(n):
+                    metrics.add_normals(pred[i], truth[i])
+            if "boundary" in out:
+                prob = torch.sigmoid(out["boundary"].float())[:, 0].cpu().numpy()
+                truth = batch["boundary"][:, 0].cpu().numpy()
+                for i in range(n):
+                    metrics.add_boundary(prob[i], truth[i])
+    return total / max(count, 1), metrics.flat()
+
+
+def _card(config: TrainConfig, epoch: int, metrics: dict, seconds: float, device: torch.device) -> dict:
+    from specdepth.nets.card import utc_now
+
+    stage2 = None
+    if config.stage2_data:
+        stage2 = {"path": config.stage2_data, "samples": config.stage2_samples, "epochs": config.stage2_epochs,
+                  "lr": config.stage2_lr}
+    return {
+        "input": {"color": "RGB uint8 / 255, then (x - mean) / std per channel", "mean": config.mean, "std": config.std,
+                  "normalization": config.normalization, "training_resolution": list(config.resolution)},
+        "training": {"data": dataset_summary(config.data, config.train_samples or 0),
+                     "val": {"path": config.val, "samples": config.val_samples} if config.val else None,
+                     "stage2": stage2, "epochs": config.total_epochs, "epoch_selected": epoch,
+                     "seconds": round(seconds, 1), "device": str(device)},
+        "settings": config.to_dict(),
+        "metrics": {"epoch": epoch, **metrics},
+        "created": utc_now(),
+        "versions": config.versions,
+    }
+
+
+def train(config: TrainConfig, resume: bool = False) -> dict:
+    """Run (or, with ``resume``, continue) the training described by ``config``; see the module
+    docstring for what RUN_DIR holds. Returns {"epochs", "best_epoch", "best_loss", "weights",
+    "run_dir", "last": last epoch's log row}."""
+    world = distributed.setup(config.device)
+    threads = torch.get_num_threads()
+    try:
+        return _train(config, resume, world)
+    finally:
+        torch.set_num_threads(threads)
+        distributed.teardown(world)
+
+
+def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
+    config = resolve_config(config, resume)
+    run_dir = Path(config.output)
+    device = world.device
+    if world.main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if not resume:
+            config.save(run_dir / CONFIG_FILE)
+    if config.threads and device.type == "cpu":
+        torch.set_num_threads(config.threads)
+
+    model = build_model(config.task, config.arch, config.encoder, config.joint_decoder,
+                        tuple(config.decoder_channels) if isinstance(config.decoder_channels, list) else config.decoder_channels,
+                        seed=config.seed).to(device)
+    if config.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    scheduler = _scheduler(optimizer, config)
+    start, best, best_epoch, stage_done = 0, math.inf, 0, 1
+    if resume:
+        info = load_checkpoint(run_dir, model, optimizer, scheduler)
+        start, best, best_epoch, stage_done = int(info["epoch"]), float(info["best"]), int(info["best_epoch"]), int(info["stage"])
+    elapsed_before = float(info.get("seconds", 0.0)) if resume else 0.0
+    net = model
+    if world.distributed:
+        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+
+    common = dict(task=config.task, size=config.resolution, mean=config.mean, std=config.std)
+    train_sets = {1: SampleDataset(find_samples(config.data, config.task, config.max_samples), augment=config.augment,
+                                   jitter=config.jitter_on(), seed=config.seed, **common)}
+    if config.stage2_data:
+        train_sets[2] = SampleDataset(find_samples(config.stage2_data, config.task), augment=config.augment,
+                                      jitter=config.jitter_on(), seed=seed_for(config.seed, 2), **common)
+    val_loader = None
+    if config.val and world.main:
+        val_set = SampleDataset(find_samples(config.val, config.task), **common)
+        val_loader = DataLoader(val_set, batch_size=config.batch, num_workers=config.workers,
+                                pin_memory=device.type == "cuda")
+    log = _Log(run_dir / LOG_FILE, start) if world.main else None
+    progress, console = _progress(config.progress and world.main)
+    t_run = time.perf_counter()
+    last: dict = {}
+    with progress:
+        for epoch in range(start + 1, config.total_epochs + 1):
+            stage = 1 if epoch <= config.epochs else 2
+            if stage == 2 and stage_done < 2:  # entering the second stage: its lr, a fresh plateau schedule
+                for group in optimizer.param_groups:
+                    group["lr"] = config.stage2_lr
+                scheduler = _scheduler(optimizer, config)
+                stage_done = 2
+            dataset = train_sets[stage]
+            dataset.set_epoch(epoch)
+            loader = _train_loader(dataset, config, world, epoch)
+            torch.manual_seed(seed_for(config.seed, epoch, world.rank))
+            net.train()
+            lr = optimizer.param_groups[0]["lr"]
+            task_id = progress.add_task(f"epoch {epoch}/{config.total_epochs}" + (" (stage 2)" if stage == 2 else ""),
+                                        total=len(loader), loss="-")
+            sums = {"loss": 0.0, "normals": 0.0, "boundary": 0.0}
+            seen, step_s, data_s = 0, 0.0, 0.0
+            t_epoch = t_data = time.perf_counter()
+            for batch in _batches(loader, device, config.channels_last):
+                t0 = time.perf_counter()
+                data_s += t0 - t_data
+                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
+                    out = net(batch["image"])
+                loss, parts = task_loss(out, batch, config.normal_loss, config.boundary_weight, config.boundary_loss_weight)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                n = batch["image"].shape[0]
+                sums["loss"] += float(loss.detach()) * n
+                for k, v in parts.items():
+                    sums[k] += v * n
+                seen += n
+                t_data = time.perf_counter()
+                step_s += t_data - t0
+                progress.update(task_id, advance=1, loss=f"{sums['loss'] / seen:.4f}")
+            progress.remove_task(task_id)
+            steps = max(len(loader), 1)
+            train_loss = distributed.mean_over_ranks(sums["loss"] / max(seen, 1), world)
+            val_loss, val_metrics = math.nan, {}
+            if val_loader is not None:
+                val_loss, val_metrics = validate(model, val_loader, config, device)
+            val_loss = distributed.broadcast_floats([val_loss], world)[0] if config.val else val_loss
+            monitored = val_loss if config.val else train_loss
+            scheduler.step(monitored)
+            improved = monitored < best
+            if improved:
+                best, best_epoch = monitored, epoch
+            seconds = elapsed_before + time.perf_counter() - t_run
+            last = {"epoch": epoch, "stage": stage, "lr": lr, "train_loss": train_loss,
+                    "train_normal_loss": sums["normals"] / max(seen, 1) if "normals" in model.outputs else None,
+                    "train_boundary_loss": sums["boundary"] / max(seen, 1) if "boundary" in model.outputs else None,
+                    "val_loss": val_loss if config.val else None, **{f"val_{k}": v for k, v in val_metrics.items()},
+                    "best": int(improved), "epoch_seconds": time.perf_counter() - t_epoch,
+                    "step_seconds": step_s / steps, "data_seconds": data_s / steps, "samples": seen * world.size}
+            if world.main:
+                if improved:
+                    from specdepth.nets.card import save_weights
+
+                    metrics = {"loss": monitored, **val_metrics}
+                    save_weights(model, run_dir / f"{config.weights_name}.safetensors",
+                                 _card(config, epoch, metrics, seconds, device))
+                save_checkpoint(run_dir, model, optimizer, scheduler,
+                                {"epoch": epoch, "stage": stage, "best": best, "best_epoch": best_epoch, "seconds": seconds})
+                log.add(last)
+                summary = ", ".join(f"{k} {v:.4g}" for k, v in last.items()
+                                    if k in ("train_loss", "val_loss", "val_normal_mean", "val_boundary_ods_f")
+                                    and isinstance(v, float) and not math.isnan(v))
+                if config.progress:
+                    console.print(f"epoch {epoch}/{config.total_epochs}: {summary}, lr {lr:.2g}, "
+                                  f"{last['step_seconds']:.3f} s/step{' [green]best[/green]' if improved else ''}", soft_wrap=True)
+            distributed.barrier(world)
+    return {"epochs": config.total_epochs, "best_epoch": best_epoch, "best_loss": best, "run_dir": str(run_dir),
+            "weights": str(run_dir / f"{config.weights_name}.safetensors"), "last": last}
+
+
+def _scheduler(optimizer, config: TrainConfig):
+    return torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="min", factor=config.lr_factor,
+                                                      patience=config.lr_patience)
+
+
+def _train_loader(dataset: SampleDataset, config: TrainConfig, world: distributed.World, epoch: int) -> DataLoader:
+    drop_last = config.arch == "deeplabv3" and len(dataset) // world.size >= config.batch
+    if world.distributed:
+        from torch.utils.data.distributed import DistributedSampler
+
+        sampler = DistributedSampler(dataset, num_replicas=world.size, rank=world.rank, shuffle=True, seed=config.seed,
+                                     drop_last=drop_last)
+        sampler.set_epoch(epoch)
+    else:
+        generator = torch.Generator().manual_seed(seed_for(config.seed, epoch))
+        sampler = torch.randperm(len(dataset), generator=generator).tolist()
+    return DataLoader(dataset, batch_size=config.batch, sampler=sampler, num_workers=config.workers, drop_last=drop_last,
+                      pin_memory=world.device.type == "cuda", persistent_workers=False)
