@@ -134,7 +134,7 @@ def ray_session():
     ray = pytest.importorskip("ray")
     temp = _short_temp("sdr")
     ray.init(num_cpus=2, include_dashboard=False, _temp_dir=temp, log_to_driver=False,
-             logging_level=logging.ERROR)
+             logging_level=logging.ERROR, _node_ip_address="127.0.0.1")  # loopback only
     try:
         yield ray
     finally:

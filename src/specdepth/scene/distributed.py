@@ -36,6 +36,8 @@ from specdepth.scene.settings import SamplingSettings
 
 INSTALL_HINT = "pip install 'specdepth[distributed]'"
 LOCAL = "auto"
+#: Where a local instance (``--ray auto``) listens: this machine only.
+LOOPBACK = "127.0.0.1"
 #: Seconds to wait for a TCP connection to a cluster address before calling it unreachable.
 CONNECT_TIMEOUT_S = 5.0
 _POLL_S = 0.5
@@ -161,7 +163,9 @@ def connect(address: str) -> Cluster:
         try:
             with _captured_stderr():
                 # address="local": a new instance; RAY_ADDRESS (if "auto") is not consulted again
-                ray.init(address="local", include_dashboard=False, _temp_dir=temp, **quiet)
+                # bound to the loopback address: a local instance needs no network interface
+                ray.init(address="local", include_dashboard=False, _temp_dir=temp,
+                         _node_ip_address=LOOPBACK, **quiet)
         except Exception as err:
             shutil.rmtree(temp, ignore_errors=True)
             raise InputError(f"--ray auto: could not start a local Ray instance: {_one_line(err)}") from None
