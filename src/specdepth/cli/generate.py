@@ -1,8 +1,10 @@
 """``specdepth generate``: render a synthetic dataset (Blender Cycles, CPU), resumable.
 
 Sample ``i`` is drawn from (seed, i) only (:mod:`specdepth.scene.sampling`) and rendered with a
-noise seed from (seed, i) and a fixed thread count, so one command gives byte-identical files
-whatever the worker count or the order. Each sample appears as ``OUT/<6-digit index>/`` only
+noise seed from (seed, i) and a fixed thread count, so one command gives the same files whatever
+the worker count or the order: byte-identical, except that OpenImageDenoise (on by default) is
+not bit-exact across processes (measured at 256x256: at most 1 level on ~0.001 % of the colour
+pixels; --no-denoise colour is byte-identical) and normals are quantised to 1e-4. Each sample appears as ``OUT/<6-digit index>/`` only
 once complete (rendered into a temporary folder, then renamed); a run that is stopped leaves
 complete samples only, and the same command again renders only the missing ones.
 
@@ -43,8 +45,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Render COUNT synthetic samples into OUT/<6-digit index>/ (color.png, depth.exr, normals.exr, "
                     "mask.png, boundary.png, camera.json, scene.json) plus OUT/dataset.json. Sample i depends only "
                     "on (--seed, i): the same command gives the same samples on any machine and any worker count "
-                    "(colour, depth, mask, boundary and JSON byte-identical; normals to ~1e-7, Cycles' normal pass "
-                    "is not bit-exact). Stopped runs keep their complete samples; run the same command again to render the "
+                    "(depth, mask, boundary and JSON byte-identical; colour too with --no-denoise, and within 1 level "
+                    "on ~0.001 % of pixels with the denoiser, which is not bit-exact across processes; normals "
+                    "within 1e-4). Stopped runs keep their complete samples; run the same command again to render the "
                     "missing ones.")
     p.add_argument("output", type=Path, metavar="OUT", help="dataset folder (created if needed)")
     p.add_argument("--count", type=int, required=True, metavar="N", help="number of samples (indices 0 .. N-1)")
