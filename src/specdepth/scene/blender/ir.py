@@ -61,7 +61,7 @@ from specdepth.camera import Intrinsics
 from specdepth.colorspace import srgb_to_linear
 from specdepth.io.exr import read_exr
 from specdepth.scene.blender.build import make_camera
-from specdepth.scene.blender.render import BACKGROUND_DEPTH_M, THREADS, cycles_seed
+from specdepth.scene.blender.render import BACKGROUND_DEPTH_M, THREADS, cycles_seed, passes_to_exr
 from specdepth.scene.description import camera_rotation
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
 from specdepth.sensor.rules import material_tables, mirror_strength
@@ -255,19 +255,7 @@ def _configure_ir_render(scene, samples: int, out_dir: Path) -> None:
     vl.use_pass_z = False
     vl.use_pass_normal = False
     vl.use_pass_object_index = False
-    ng = bpy.data.node_groups.new("specdepth_ir", "CompositorNodeTree")
-    scene.compositing_node_group = ng
-    scene.render.use_compositing = True
-    rl = ng.nodes.new("CompositorNodeRLayers")
-    fo = ng.nodes.new("CompositorNodeOutputFile")
-    fo.format.media_type = "MULTI_LAYER_IMAGE"
-    fo.format.file_format = "OPEN_EXR_MULTILAYER"
-    fo.format.color_depth = "32"
-    fo.format.exr_codec = "NONE"
-    fo.directory = str(out_dir)
-    fo.file_name = "ir"
-    fo.file_output_items.new("RGBA", "Image")
-    ng.links.new(rl.outputs["Image"], fo.inputs["Image"])
+    passes_to_exr(scene, out_dir, "ir", (("Image", "Image", "RGBA"),))
 
 
 def _luminance_rgb(rgb: np.ndarray) -> np.ndarray:

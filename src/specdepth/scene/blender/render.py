@@ -101,8 +101,14 @@ def _configure_render(scene, description: dict, pass_dir: Path) -> None:
     vl.use_pass_z = True
     vl.use_pass_normal = True
     vl.use_pass_object_index = True
-    # Compositor: the render layer's passes into one float32 multilayer EXR.
-    ng = bpy.data.node_groups.new("specdepth_passes", "CompositorNodeTree")
+    passes_to_exr(scene, pass_dir, "passes", (("Image", "Image", "RGBA"), ("Depth", "Depth", "FLOAT"),
+                                              ("Normal", "Normal", "VECTOR"), ("IndexOB", "Object Index", "FLOAT")))
+
+
+def passes_to_exr(scene, out_dir: Path, file_name: str, passes) -> None:
+    """Compositor: the render layer's ``passes`` ((EXR layer name, render-layer socket, kind)
+    triples) into one float32 multilayer EXR ``out_dir/<file_name>*.exr`` per render."""
+    ng = bpy.data.node_groups.new(f"specdepth_{file_name}", "CompositorNodeTree")
     scene.compositing_node_group = ng
     scene.render.use_compositing = True
     rl = ng.nodes.new("CompositorNodeRLayers")
@@ -111,10 +117,9 @@ def _configure_render(scene, description: dict, pass_dir: Path) -> None:
     fo.format.file_format = "OPEN_EXR_MULTILAYER"
     fo.format.color_depth = "32"
     fo.format.exr_codec = "NONE"  # a temporary file, read back at once: skip compression
-    fo.directory = str(pass_dir)
-    fo.file_name = "passes"
-    for name, socket, kind in (("Image", "Image", "RGBA"), ("Depth", "Depth", "FLOAT"),
-                               ("Normal", "Normal", "VECTOR"), ("IndexOB", "Object Index", "FLOAT")):
+    fo.directory = str(out_dir)
+    fo.file_name = file_name
+    for name, socket, kind in passes:
         fo.file_output_items.new(kind, name)
         ng.links.new(rl.outputs[socket], fo.inputs[name])
 
