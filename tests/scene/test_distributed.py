@@ -158,13 +158,18 @@ def test_resume_renders_only_the_missing_sample(ray_auto, ray_session, tmp_path,
     _assert_same_samples(out, ray_auto)
 
 
+COUNT_CTRL_C = 200
+
+
 @needs_bpy
 @needs_ray
 def test_ctrl_c_lets_renders_in_flight_finish_and_exits_130(tmp_path):
     """SIGINT to the whole process group, as a terminal's Ctrl-C: no new sample is started,
     the ones in flight are finished, and the exit code is 130."""
     out = tmp_path / "ds"
-    cmd = [sys.executable, "-m", "specdepth.cli.main", "generate", str(out), *ARGS, "--count", "12",
+    # enough samples that the run is still going when the signal lands (12 took 4.3 s and were
+    # all done by then on a quiet machine)
+    cmd = [sys.executable, "-m", "specdepth.cli.main", "generate", str(out), *ARGS, "--count", str(COUNT_CTRL_C),
            "--no-denoise", "--ray", "auto", "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             env={k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"})
@@ -183,7 +188,7 @@ def test_ctrl_c_lets_renders_in_flight_finish_and_exits_130(tmp_path):
     assert "stopping:" in err and "specdepth: interrupted" in err
     names = sorted(p.name for p in out.iterdir())
     samples = [n for n in names if n.startswith("0")]
-    assert 1 <= len(samples) < 12
+    assert 1 <= len(samples) < COUNT_CTRL_C
     assert not [n for n in names if ".tmp-" in n]  # the renders in flight were finished
     for n in samples:
         assert sorted(p.name for p in (out / n).iterdir()) == sorted(SAMPLE_FILES)
