@@ -18,6 +18,16 @@ _OPTS = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
 
 @nb.njit(**_OPTS)
+def _to_target(u, v, z, sfx, sfy, scx, scy, ox, oy, oz, dfx, dfy, dcx, dcy):
+    """Source pixel (u, v) at depth z -> (depth, u, v) in the target camera (depth <= 1e-6:
+    behind it)."""
+    zt = z - oz
+    if zt <= 1e-6:
+        return zt, 0.0, 0.0
+    return zt, dfx * ((u - scx) / sfx * z - ox) / zt + dcx, dfy * ((v - scy) / sfy * z - oy) / zt + dcy
+
+
+@nb.njit(**_OPTS)
 def _splat(depth, sfx, sfy, scx, scy, ox, oy, oz, dfx, dfy, dcx, dcy, out):
     h, w = depth.shape
     dh, dw = out.shape
@@ -26,13 +36,9 @@ def _splat(depth, sfx, sfy, scx, scy, ox, oy, oz, dfx, dfy, dcx, dcy, out):
             z = depth[v, u]
             if z <= 0.0:
                 continue
-            x = (u - scx) / sfx * z - ox
-            y = (v - scy) / sfy * z - oy
-            zt = z - oz
+            zt, ut, vt = _to_target(u, v, z, sfx, sfy, scx, scy, ox, oy, oz, dfx, dfy, dcx, dcy)
             if zt <= 1e-6:
                 continue
-            ut = dfx * x / zt + dcx
-            vt = dfy * y / zt + dcy
             hx = 0.5 * dfx / sfx * z / zt
             hy = 0.5 * dfy / sfy * z / zt
             u0 = max(int(np.ceil(ut - hx)), 0)
@@ -60,13 +66,11 @@ def _visible(depth, sfx, sfy, scx, scy, ox, oy, oz, dfx, dfy, dcx, dcy, zbuf, re
             out[v, u] = False
             if z <= 0.0:
                 continue
-            x = (u - scx) / sfx * z - ox
-            y = (v - scy) / sfy * z - oy
-            zt = z - oz
+            zt, uf, vf = _to_target(u, v, z, sfx, sfy, scx, scy, ox, oy, oz, dfx, dfy, dcx, dcy)
             if zt <= 1e-6:
                 continue
-            ut = int(np.floor(dfx * x / zt + dcx + 0.5))
-            vt = int(np.floor(dfy * y / zt + dcy + 0.5))
+            ut = int(np.floor(uf + 0.5))
+            vt = int(np.floor(vf + 0.5))
             if ut < 0 or ut >= dw or vt < 0 or vt >= dh:
                 continue
             front = zbuf[vt, ut]
