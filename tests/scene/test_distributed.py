@@ -171,8 +171,12 @@ def test_ctrl_c_lets_renders_in_flight_finish_and_exits_130(tmp_path):
     # all done by then on a quiet machine)
     cmd = [sys.executable, "-m", "specdepth.cli.main", "generate", str(out), *ARGS, "--count", str(COUNT_CTRL_C),
            "--no-denoise", "--ray", "auto", "--workers", "2"]
+    # A shell that runs its job in the background (as CI may) starts it with SIGINT ignored, and
+    # a Python started that way never turns SIGINT into KeyboardInterrupt: give the child the
+    # default disposition back, as a terminal's foreground job has it.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"})
+                            env={k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         while not (out.is_dir() and any(p.name.startswith("0") for p in out.iterdir())):
