@@ -167,8 +167,7 @@ def test_ctrl_c_lets_renders_in_flight_finish_and_exits_130(tmp_path):
     """SIGINT to the whole process group, as a terminal's Ctrl-C: no new sample is started,
     the ones in flight are finished, and the exit code is 130."""
     out = tmp_path / "ds"
-    # enough samples that the run is still going when the signal lands (12 took 4.3 s and were
-    # all done by then on a quiet machine)
+    # enough samples that the run is surely still going when the signal lands
     cmd = [sys.executable, "-m", "specdepth.cli.main", "generate", str(out), *ARGS, "--count", str(COUNT_CTRL_C),
            "--no-denoise", "--ray", "auto", "--workers", "2"]
     # A shell that runs its job in the background (as CI may) starts it with SIGINT ignored, and
