@@ -105,9 +105,26 @@ def intrinsics_from_dict(data: dict, source: str = "intrinsics") -> Intrinsics:
 
 
 def load_intrinsics(path: str | Path) -> Intrinsics:
-    """Read intrinsics from a JSON file in any supported layout."""
+    """Read intrinsics from a JSON file in any supported layout, or a YAML file (``.yaml``/``.yml``,
+    the same keys, or ClearGrasp's ``xres``/``yres`` for the size)."""
+    if Path(path).suffix.lower() in (".yaml", ".yml"):
+        return intrinsics_from_dict(_read_yaml(Path(path)), source=str(path))
     data = read_json(path, "a JSON file with width, height, fx, fy, cx, cy")
     return intrinsics_from_dict(data, source=str(path))
+
+
+def _read_yaml(path: Path) -> dict:
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found; expected camera intrinsics (JSON or YAML)") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise InputError(f"{path}: not a readable YAML file ({str(err).splitlines()[0]})") from None
+    if isinstance(data, dict) and "width" not in data and {"xres", "yres"} <= data.keys():
+        data = {**data, "width": data["xres"], "height": data["yres"]}  # ClearGrasp's layout
+    return data
 
 
 def save_intrinsics(intrinsics: Intrinsics, path: str | Path) -> None:

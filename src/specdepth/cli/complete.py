@@ -1,4 +1,5 @@
-"""``specdepth complete``: correct and complete one RGB-D frame from files."""
+"""``specdepth complete``: correct and complete RGB-D frames from files, a RealSense .bag or a
+folder of frames."""
 
 from __future__ import annotations
 
@@ -10,63 +11,103 @@ from pathlib import Path
 import numpy as np
 
 from specdepth import __version__
-from specdepth.camera import load_intrinsics
+from specdepth.camera import Intrinsics, load_intrinsics
 from specdepth.cli.checks import check_has_depth, check_same_size, matching_intrinsics, prepare_output_dir
-from specdepth.cli.console import console, stage
+from specdepth.cli.console import console, progress_bar, stage
+from specdepth.cli.frame_sources import FrameFolder, frame_folders, read_folder_frame
 from specdepth.depth.cleanup import CleanupConfig
 from specdepth.depth.complete import METHODS
 from specdepth.depth.energy import CompletionWeights
 from specdepth.errors import InputError
 from specdepth.io import read_boundaries, read_color, read_depth, read_normals
-from specdepth.pipeline import CorrectionConfig, correct_depth
+from specdepth.jsonfile import read_json, write_json
+from specdepth.pipeline import CorrectionConfig, GuidancePredictor, correct_frame
 from specdepth.pipeline.outputs import OUTPUT_FILES, write_frame_outputs
 
 
 @dataclass(frozen=True)
 class FrameFiles:
-    """The input files of one frame."""
+    """The input files of one frame; normals / boundaries None = predicted by the networks."""
 
     color: Path
     depth: Path
     intrinsics: Path
-    normals: Path
-    boundaries: Path
+    normals: Path | None = None
+    boundaries: Path | None = None
+
+    def named(self) -> dict[str, Path]:
+        return {name: p for name, p in zip(("color", "depth", "intrinsics", "normals", "boundaries"),
+                                           (self.color, self.depth, self.intrinsics, self.normals, self.boundaries))
+                if p is not None}
 
     def paths(self) -> list[Path]:
-        return [self.color, self.depth, self.intrinsics, self.normals, self.boundaries]
+        return list(self.named().values())
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("complete", help="remove wrong depth and complete a depth map",
-                       description="Remove wrong depth (boundaries, normal disagreement, speckle; thesis III.4) "
-                                   "and complete the depth by global optimisation (Zhang & Funkhouser).")
-    p.add_argument("--color", type=Path, required=True, help="colour image (PNG/JPEG), aligned with the depth")
-    p.add_argument("--depth", type=Path, required=True, help="raw depth: 16-bit PNG (see --depth-scale), EXR or .npy (metres)")
-    p.add_argument("--intrinsics", type=Path, required=True,
-                   help='camera JSON {"width","height","fx","fy","cx","cy"} (Open3D and RealSense ppx/ppy layouts too)')
-    p.add_argument("--depth-scale", type=float, default=0.001, metavar="M",
-                   help="metres per unit of a 16-bit depth PNG (default 0.001 = millimetres)")
-    p.add_argument("--normals", type=Path, required=True,
-                   help="surface normals (H,W,3) EXR or .npy, OpenCV camera frame, pointing towards the camera")
-    p.add_argument("--boundaries", type=Path, required=True,
-                   help="depth-boundary probability (H,W) PNG or .npy, 1 = boundary")
-    p.add_argument("--no-cleanup", action="store_true", help="skip wrong-depth removal (complete the raw depth as is)")
-    p.add_argument("--no-boundary-removal", action="store_true", help="skip removal step (a): depth on boundaries")
-    p.add_argument("--no-normal-removal", action="store_true", help="skip removal step (b): normal disagreement")
-    p.add_argument("--no-opening", action="store_true", help="skip removal step (c): morphological opening")
-    p.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
-                   help="boundary probability threshold for removal (default: Otsu's threshold)")
-    p.add_argument("--max-normal-angle", type=float, default=30.0, metavar="DEG",
-                   help="remove depth whose normal differs from the given one by more than this (default 30)")
-    p.add_argument("--opening-size", type=int, default=5, metavar="PX", help="disc diameter of the opening (default 5)")
-    p.add_argument("--lambda-data", type=float, default=1000.0, help="data weight lambda_D (default 1000)")
-    p.add_argument("--lambda-smooth", type=float, default=0.001, help="smoothness weight lambda_S (default 0.001)")
-    p.add_argument("--lambda-normal", type=float, default=1.0, help="normal weight lambda_N (default 1)")
-    p.add_argument("--solver", choices=METHODS, default="multigrid",
-                   help="multigrid (fast, default) or direct (exact sparse LU, slow)")
-    p.add_argument("--tolerance", type=float, default=1e-8, metavar="T",
-                   help="multigrid stop: relative diagonally scaled residual (default 1e-8; 1e-7 was at most "
-                        "0.06 mm from the exact minimiser in our tests and took 2-4 fewer iterations)")
+    p = sub.add_parser(
+        "complete", help="remove wrong depth and complete a depth map (files, a .bag or a folder of frames)",
+        description="Predict surface normals and depth boundaries from the colour image (shipped networks), "
+                    "remove wrong depth (boundaries, normal disagreement, speckle; thesis III.4) and complete "
+                    "the depth by global optimisation (Zhang & Funkhouser). Input: one frame as files "
+                    "(--color --depth --intrinsics), a RealSense recording (--bag) or a folder of frame "
+                    "folders (--frames).")
+    src = p.add_argument_group("input (one of: files, --bag, --frames)")
+    src.add_argument("--color", type=Path, help="colour image (PNG/JPEG), aligned with the depth")
+    src.add_argument("--depth", type=Path, help="raw depth: 16-bit PNG (see --depth-scale), EXR or .npy (metres)")
+    src.add_argument("--intrinsics", type=Path,
+                     help='camera JSON {"width","height","fx","fy","cx","cy"} (Open3D and RealSense ppx/ppy '
+                          'layouts too) or YAML; with --frames: used for frame folders without their own')
+    src.add_argument("--depth-scale", type=float, default=0.001, metavar="M",
+                     help="metres per unit of a 16-bit depth PNG (default 0.001 = millimetres)")
+    src.add_argument("--bag", type=Path, help="RealSense recording (.bag): depth aligned to colour, scale and "
+                                              "intrinsics from the file")
+    src.add_argument("--frame", type=int, default=None, metavar="N",
+                     help="--bag: frame index to correct (0 = first depth+colour pair, warm-up counted; "
+                          "default: the first frame after the warm-up)")
+    src.add_argument("--all", action="store_true", help="--bag: correct every frame after the warm-up, into "
+                                                        "OUT/frame_NNNNNN/")
+    src.add_argument("--warmup-frames", type=int, default=0, metavar="K",
+                     help="--bag: skip the first K frames (auto-exposure settling; the thesis used 20)")
+    src.add_argument("--temporal-filter", action="store_true",
+                     help="--bag: librealsense's temporal filter over the frames in order (static scenes)")
+    src.add_argument("--frames", type=Path, metavar="DIR",
+                     help="batch: every sub-folder of DIR holding a colour image, a raw depth and intrinsics "
+                          "(color.png|jpg, raw_depth.png|depth_raw.png|depth.png|depth.exr, camera.json|"
+                          "intrinsics.json); results in OUT/<sub-folder>/, finished frames are skipped on a rerun")
+    net = p.add_argument_group("normals and boundaries")
+    net.add_argument("--normals", type=Path, default=None,
+                     help="use these surface normals (H,W,3 EXR or .npy, OpenCV camera frame, towards the camera) "
+                          "instead of the network's")
+    net.add_argument("--boundaries", type=Path, default=None,
+                     help="use this depth-boundary probability (H,W PNG or .npy, 1 = boundary) instead of the network's")
+    net.add_argument("--weights", type=Path, default=None,
+                     help="network weights (.safetensors or .onnx with its .json card; default: the shipped "
+                          "joint-unet-resnet18)")
+    net.add_argument("--network-scale", default="matched", metavar="S",
+                     help="resize the colour before the network: 'matched' (to the training camera's focal "
+                          "length; default), 'full' (as is) or a factor")
+    net.add_argument("--threads", type=int, default=None, help="CPU threads for the network (default: all)")
+    rem = p.add_argument_group("wrong-depth removal")
+    rem.add_argument("--no-cleanup", action="store_true", help="skip wrong-depth removal (complete the raw depth as is)")
+    rem.add_argument("--no-boundary-removal", action="store_true", help="skip removal step (a): depth on boundaries")
+    rem.add_argument("--no-normal-removal", action="store_true", help="skip removal step (b): normal disagreement")
+    rem.add_argument("--no-opening", action="store_true", help="skip removal step (c): morphological opening")
+    rem.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
+                     help="boundary probability threshold for removal (default: Otsu's threshold)")
+    rem.add_argument("--max-normal-angle", type=float, default=30.0, metavar="DEG",
+                     help="remove depth whose normal differs from the given one by more than this (default 30)")
+    rem.add_argument("--opening-size", type=int, default=5, metavar="PX",
+                     help="disc diameter of the opening (default 5)")
+    opt = p.add_argument_group("global optimisation")
+    opt.add_argument("--lambda-data", type=float, default=1000.0, help="data weight lambda_D (default 1000)")
+    opt.add_argument("--lambda-smooth", type=float, default=0.001, help="smoothness weight lambda_S (default 0.001)")
+    opt.add_argument("--lambda-normal", type=float, default=1.0, help="normal weight lambda_N (default 1)")
+    opt.add_argument("--solver", choices=METHODS, default="multigrid",
+                     help="multigrid (fast, default) or direct (exact sparse LU, slow)")
+    opt.add_argument("--tolerance", type=float, default=1e-8, metavar="T",
+                     help="multigrid stop: relative diagonally scaled residual (default 1e-8; 1e-7 was at most "
+                          "0.06 mm from the exact minimiser in our tests and took 2-4 fewer iterations)")
     p.add_argument("--scale-intrinsics", action="store_true",
                    help="rescale intrinsics given for another resolution to the depth's")
     p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
@@ -97,47 +138,93 @@ def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
     return CorrectionConfig(cleanup=cleanup, weights=weights, solver=args.solver, tolerance=args.tolerance)
 
 
-def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, depth_scale: float = 0.001,
-                   scale_intrinsics: bool = False, truth: np.ndarray | None = None) -> dict:
-    """Read one frame's files, correct it and write the output folder; returns the report."""
-    if not depth_scale > 0:
-        raise InputError(f"--depth-scale must be positive, got {depth_scale}")
-    prepare_output_dir(out_dir, files.paths(), OUTPUT_FILES)
-    t0 = time.perf_counter()
-    with stage("reading inputs"):
-        depth = read_depth(files.depth, depth_scale)
-        color = read_color(files.color)
-        check_same_size(depth.shape, files.depth, color.shape, files.color)
-        normals = read_normals(files.normals)
-        check_same_size(depth.shape, files.depth, normals.shape, files.normals)
-        boundaries = read_boundaries(files.boundaries)
-        check_same_size(depth.shape, files.depth, boundaries.shape, files.boundaries)
-        intrinsics = matching_intrinsics(load_intrinsics(files.intrinsics), depth.shape, files.intrinsics,
-                                         scale_intrinsics)
-        check_has_depth(depth, files.depth)
-    t1 = time.perf_counter()
-    with stage(f"correcting {depth.shape[1]}x{depth.shape[0]} depth ({config.solver} solver)"):
+def network_scale_arg(text: str) -> str | float:
+    if text in ("matched", "full"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"--network-scale must be 'matched', 'full' or a number, got {text!r}") from None
+
+
+def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, out_dir: Path,
+                      config: CorrectionConfig, predictor: GuidancePredictor | None, report: dict,
+                      normals: np.ndarray | None = None, boundaries: np.ndarray | None = None,
+                      truth: np.ndarray | None = None, source: object = "the depth", quiet: bool = False) -> dict:
+    """Correct one frame already in memory and write its output folder; returns the report.
+
+    color uint8 (H, W, 3) RGB aligned with depth (H, W) metres; ``report`` holds what the caller
+    knows about the inputs and is completed here (config, removal, solver, timings, coverage).
+    """
+    message = f"correcting {depth.shape[1]}x{depth.shape[0]} depth ({config.solver} solver)"
+    with stage(message) if not quiet else _silent():
         try:
-            result = correct_depth(depth, normals, boundaries, intrinsics, config)
+            result = correct_frame(color, depth, intrinsics, config, predictor, normals, boundaries)
         except ValueError as err:
-            raise InputError(f"{files.depth}: {err}") from None
+            raise InputError(f"{source}: {err}") from None
     report = {
         "specdepth_version": __version__,
-        "inputs": {name: str(p) for name, p in zip(("color", "depth", "intrinsics", "normals", "boundaries"),
-                                                    files.paths())},
-        "depth_scale_m_per_unit": depth_scale,
+        **report,
         "size": {"width": depth.shape[1], "height": depth.shape[0]},
         "intrinsics": intrinsics.to_dict(),
         "config": config.to_dict(),
+        "networks": result.networks,
         "removal": None if result.cleanup is None else {
             "pixels_removed": result.cleanup.counts,
             "boundary_threshold": result.cleanup.boundary_threshold},
         "solver": result.completion.report(),
-        "timings": {**{k: round(v, 4) for k, v in result.timings.items()}, "read_inputs": round(t1 - t0, 4)},
+        "timings": {**{k: round(v, 4) for k, v in result.timings.items()}, **report.get("timings", {})},
     }
-    with stage("writing outputs"):  # the report is the last file written, with its write time
-        report = write_frame_outputs(out_dir, color, depth, result, intrinsics, report, truth=truth)
-    return report
+    with stage("writing outputs") if not quiet else _silent():  # the report is the last file written
+        return write_frame_outputs(out_dir, color, depth, result, intrinsics, report, truth=truth)
+
+
+class _silent:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, depth_scale: float = 0.001,
+                   scale_intrinsics: bool = False, truth: np.ndarray | None = None,
+                   predictor: GuidancePredictor | None = None, quiet: bool = False) -> dict:
+    """Read one frame's files, correct it and write the output folder; returns the report.
+
+    Normals / boundaries not given as files are predicted with ``predictor`` (loaded here with
+    the shipped weights when None)."""
+    if not depth_scale > 0:
+        raise InputError(f"--depth-scale must be positive, got {depth_scale}")
+    prepare_output_dir(out_dir, files.paths(), OUTPUT_FILES)
+    t0 = time.perf_counter()
+    with stage("reading inputs") if not quiet else _silent():
+        depth = read_depth(files.depth, depth_scale)
+        color = read_color(files.color)
+        check_same_size(depth.shape, files.depth, color.shape, files.color)
+        normals = boundaries = None
+        if files.normals is not None:
+            normals = read_normals(files.normals)
+            check_same_size(depth.shape, files.depth, normals.shape, files.normals)
+        if files.boundaries is not None:
+            boundaries = read_boundaries(files.boundaries)
+            check_same_size(depth.shape, files.depth, boundaries.shape, files.boundaries)
+        intrinsics = matching_intrinsics(load_intrinsics(files.intrinsics), depth.shape, files.intrinsics,
+                                         scale_intrinsics)
+        check_has_depth(depth, files.depth)
+    t1 = time.perf_counter()
+    if predictor is None and (normals is None or boundaries is None):
+        predictor = load_guidance()
+    report = {"inputs": {name: str(p) for name, p in files.named().items()}, "depth_scale_m_per_unit": depth_scale,
+              "timings": {"read_inputs": round(t1 - t0, 4)}}
+    return correct_and_write(color, depth, intrinsics, out_dir, config, predictor, report, normals, boundaries,
+                             truth=truth, source=files.depth, quiet=quiet)
+
+
+def load_guidance(weights: Path | None = None, scale: str | float = "matched",
+                  threads: int | None = None) -> GuidancePredictor:
+    with stage(f"loading the networks ({(weights or 'shipped weights')})"):
+        return GuidancePredictor(weights, scale=scale, threads=threads)
 
 
 def print_summary(report: dict, out_dir: Path) -> None:
@@ -146,9 +233,12 @@ def print_summary(report: dict, out_dir: Path) -> None:
         counts = ", ".join(f"{k} {v}" for k, v in removal["pixels_removed"].items())
         console.print(f"removed pixels: {counts}")
     s = report["solver"]
+    t = report["timings"]
     console.print(f"solver: {s['method']}, {s['iterations']} iterations, {s['seconds']:.3f} s; "
                   f"coverage raw {100 * report['coverage']['raw']:.1f}% -> completed "
                   f"{100 * report['coverage']['completed']:.1f}%")
+    console.print("wall time: " + ", ".join(f"{k} {t[k]:.3f} s" for k in ("networks", "removal", "optimisation",
+                                                                         "total") if k in t))
     if s.get("unanchored_pixels"):
         console.print(f"[yellow]warning:[/yellow] {s['unanchored_pixels']} pixels lie in regions no observed depth "
                       "reaches (outlined by boundaries, no raw depth inside): their depth rests on the weak "
@@ -156,8 +246,122 @@ def print_summary(report: dict, out_dir: Path) -> None:
     console.print(f"outputs in [bold]{out_dir}[/bold]: " + ", ".join(OUTPUT_FILES))
 
 
+def _input_mode(args: argparse.Namespace) -> str:
+    files = args.color is not None or args.depth is not None
+    modes = [name for name, given in (("files", files), ("bag", args.bag is not None),
+                                      ("frames", args.frames is not None)) if given]
+    if len(modes) != 1:
+        raise InputError("give one input: --color/--depth/--intrinsics, or --bag FILE, or --frames DIR")
+    mode = modes[0]
+    if mode == "files" and (args.color is None or args.depth is None or args.intrinsics is None):
+        raise InputError("one frame from files needs --color, --depth and --intrinsics")
+    if mode != "bag" and (args.frame is not None or args.all or args.warmup_frames or args.temporal_filter):
+        raise InputError("--frame, --all, --warmup-frames and --temporal-filter go with --bag")
+    if mode == "bag" and args.frame is not None and args.all:
+        raise InputError("give --frame N or --all, not both")
+    if mode != "files" and (args.normals is not None or args.boundaries is not None):
+        raise InputError("--normals/--boundaries go with one frame from files (--color/--depth/--intrinsics)")
+    if args.warmup_frames < 0:
+        raise InputError(f"--warmup-frames must be >= 0, got {args.warmup_frames}")
+    return mode
+
+
 def run(args: argparse.Namespace) -> int:
-    files = FrameFiles(args.color, args.depth, args.intrinsics, args.normals, args.boundaries)
-    report = complete_files(files, args.output, config_from_args(args), args.depth_scale, args.scale_intrinsics)
-    print_summary(report, args.output)
+    mode = _input_mode(args)
+    config = config_from_args(args)
+    scale = network_scale_arg(args.network_scale)
+    if mode == "files":
+        files = FrameFiles(args.color, args.depth, args.intrinsics, args.normals, args.boundaries)
+        predictor = None
+        if args.normals is None or args.boundaries is None:
+            prepare_output_dir(args.output, files.paths(), OUTPUT_FILES)  # a bad -o fails before the load
+            predictor = load_guidance(args.weights, scale, args.threads)
+        report = complete_files(files, args.output, config, args.depth_scale, args.scale_intrinsics,
+                                predictor=predictor)
+        print_summary(report, args.output)
+        return 0
+    if mode == "bag":
+        return run_bag(args, config, scale)
+    return run_frames(args, config, scale)
+
+
+def run_bag(args: argparse.Namespace, config: CorrectionConfig, scale: str | float) -> int:
+    from specdepth.io.realsense import read_bag
+
+    frames = None if args.all else ([args.frame] if args.frame is not None else 1)
+    out = prepare_output_dir(args.output, [args.bag], OUTPUT_FILES)
+    predictor = load_guidance(args.weights, scale, args.threads)
+    reports = []
+    with stage(f"opening {args.bag}"):
+        recording = read_bag(args.bag, frames=frames, temporal_filter=args.temporal_filter,
+                             warmup_frames=args.warmup_frames)
+    with recording:
+        for frame in recording:
+            frame_dir = prepare_output_dir(out / f"frame_{frame.index:06d}", [], ()) if args.all else out
+            check_has_depth(frame.depth, f"{args.bag} frame {frame.index}")
+            report = {"inputs": {"bag": str(args.bag), "frame": frame.index, "timestamp_ms": frame.timestamp_ms,
+                                 "warmup_frames": args.warmup_frames, "temporal_filter": args.temporal_filter,
+                                 "aligned_to": "color"},
+                      "depth_scale_m_per_unit": frame.depth_scale}
+            report = correct_and_write(frame.color, frame.depth, frame.intrinsics, frame_dir, config, predictor,
+                                       report, source=f"{args.bag} frame {frame.index}", quiet=args.all)
+            reports.append(report)
+            if args.all:
+                t = report["timings"]
+                console.print(f"frame {frame.index}: coverage {100 * report['coverage']['raw']:.1f}% -> "
+                              f"{100 * report['coverage']['completed']:.1f}%, {t['total']:.3f} s")
+    if not reports:
+        raise InputError(f"{args.bag}: no depth + colour frame after {args.warmup_frames} warm-up frames")
+    if args.all:
+        write_json(out / "summary.json", {"frames": [r["inputs"]["frame"] for r in reports],
+                                          "reports": [str(out / f"frame_{r['inputs']['frame']:06d}" / "report.json")
+                                                      for r in reports]})
+        console.print(f"{len(reports)} frames corrected into [bold]{out}[/bold]")
+    else:
+        print_summary(reports[0], out)
     return 0
+
+
+def run_frames(args: argparse.Namespace, config: CorrectionConfig, scale: str | float) -> int:
+    folders = frame_folders(args.frames, args.intrinsics)
+    out = prepare_output_dir(args.output, [], ())
+    if out.resolve() == args.frames.resolve():
+        raise InputError(f"{out}: the output folder is the input folder; choose another -o")
+    todo = [f for f in folders if not _finished(out / f.name, f)]
+    console.print(f"{len(folders)} frames in {args.frames}; {len(folders) - len(todo)} already done")
+    predictor = load_guidance(args.weights, scale, args.threads) if todo else None
+    with progress_bar(len(todo), "correcting frames") as advance:
+        for folder in todo:
+            frame_out = prepare_output_dir(out / folder.name, folder.paths(), OUTPUT_FILES)
+            color, depth, intrinsics, report = read_folder_frame(folder, args.depth_scale, args.scale_intrinsics)
+            correct_and_write(color, depth, intrinsics, frame_out, config, predictor, report,
+                              source=folder.depth, quiet=True)
+            advance()
+    summary = _batch_summary(out, folders)
+    write_json(out / "summary.json", summary)
+    console.print(f"{len(folders)} frames in [bold]{out}[/bold]; mean total "
+                  f"{summary['mean_seconds']['total']:.3f} s per frame (networks "
+                  f"{summary['mean_seconds']['networks']:.3f}, optimisation "
+                  f"{summary['mean_seconds']['optimisation']:.3f}); coverage raw "
+                  f"{100 * summary['mean_coverage']['raw']:.1f}% -> {100 * summary['mean_coverage']['completed']:.1f}%")
+    return 0
+
+
+def _finished(frame_out: Path, folder: FrameFolder) -> bool:
+    """A frame counts as done when its report (the last file written) names the same inputs."""
+    report_path = frame_out / "report.json"
+    if not report_path.is_file():
+        return False
+    try:
+        report = read_json(report_path)
+    except InputError:
+        return False
+    return report.get("inputs", {}).get("depth") == str(folder.depth)
+
+
+def _batch_summary(out: Path, folders: list[FrameFolder]) -> dict:
+    reports = [read_json(out / f.name / "report.json") for f in folders]
+    stages = ("networks", "removal", "optimisation", "total")
+    return {"frames": [f.name for f in folders],
+            "mean_seconds": {s: float(np.mean([r["timings"].get(s, 0.0) for r in reports])) for s in stages},
+            "mean_coverage": {k: float(np.mean([r["coverage"][k] for r in reports])) for k in ("raw", "completed")}}

@@ -1,7 +1,7 @@
-"""colour + raw depth + normals + boundaries -> cleaned depth -> completed depth.
+"""colour + raw depth -> normals and boundaries (networks) -> cleaned depth -> completed depth.
 
-Until the networks exist (issue 5) the normals and boundaries come from the caller (their own
-network, ground truth, or any other source)."""
+:func:`correct_frame` is the whole chain (thesis Fig. 32); :func:`correct_depth` the two depth
+stages alone, for normals and boundaries from any other source (ground truth, another network)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from specdepth.camera import Intrinsics
 from specdepth.depth.cleanup import CleanupConfig, CleanupResult, remove_wrong_depth
 from specdepth.depth.complete import CompletionResult, complete_depth
 from specdepth.depth.energy import CompletionWeights
+from specdepth.pipeline.guidance import GuidancePredictor
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,9 @@ class CorrectionResult:
     cleanup: CleanupResult | None
     completion: CompletionResult
     timings: dict[str, float]
+    normals: np.ndarray | None = None  # float32 (H, W, 3), the guidance used
+    boundaries: np.ndarray | None = None  # float32 (H, W)
+    networks: dict | None = None  # what predicted them (GuidancePredictor.describe), None = given
 
 
 def correct_depth(depth: np.ndarray, normals: np.ndarray, boundaries: np.ndarray, intrinsics: Intrinsics,
@@ -62,4 +66,31 @@ def correct_depth(depth: np.ndarray, normals: np.ndarray, boundaries: np.ndarray
                                 method=config.solver, tol=config.tolerance)
     t2 = time.perf_counter()
     return CorrectionResult(completed=completion.depth, cleaned=cleaned, cleanup=cleanup, completion=completion,
-                            timings={"removal": t1 - t0, "optimisation": t2 - t1, "total": t2 - t0})
+                            timings={"removal": t1 - t0, "optimisation": t2 - t1, "total": t2 - t0},
+                            normals=normals, boundaries=boundaries)
+
+
+def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                  config: CorrectionConfig = CorrectionConfig(), predictor: GuidancePredictor | None = None,
+                  normals: np.ndarray | None = None, boundaries: np.ndarray | None = None) -> CorrectionResult:
+    """The whole chain: predict what is not given, remove wrong depth, complete.
+
+    color: uint8 (H, W, 3) RGB aligned with ``depth`` (H, W) metres (0 = none); intrinsics of
+    that size. ``normals`` / ``boundaries`` given as arrays override the networks' (both given:
+    no network runs, ``predictor`` may be None). timings: networks, removal, optimisation, total.
+    """
+    t0 = time.perf_counter()
+    networks = None
+    if normals is None or boundaries is None:
+        if predictor is None:
+            raise ValueError("correct_frame needs a predictor unless both normals and boundaries are given")
+        guidance = predictor.predict(color, intrinsics)
+        normals = guidance.normals if normals is None else normals
+        boundaries = guidance.boundaries if boundaries is None else boundaries
+        networks = {**predictor.describe(), "network_size": list(guidance.network_size)}
+    t1 = time.perf_counter()
+    result = correct_depth(depth, normals, boundaries, intrinsics, config)
+    result.networks = networks
+    result.timings = {"networks": t1 - t0, "removal": result.timings["removal"],
+                      "optimisation": result.timings["optimisation"], "total": time.perf_counter() - t0}
+    return result

@@ -10,13 +10,14 @@ import numpy as np
 
 from specdepth.camera import Intrinsics
 from specdepth.geometry.backproject import point_cloud
-from specdepth.io import write_depth_npy, write_depth_png, write_point_cloud_ply
+from specdepth.io import (write_boundaries_png, write_depth_npy, write_depth_png, write_normals_png,
+                          write_point_cloud_ply)
 from specdepth.jsonfile import write_json
 from specdepth.pipeline.correct import CorrectionResult
 from specdepth.viz import comparison_figure
 
-OUTPUT_FILES = ("depth_completed.png", "depth_completed.npy", "depth_cleaned.png", "comparison.png",
-                "cloud.ply", "report.json")
+OUTPUT_FILES = ("depth_completed.png", "depth_completed.npy", "depth_cleaned.png", "normals.png", "boundaries.png",
+                "comparison.png", "cloud.ply", "report.json")
 PNG_DEPTH_SCALE = 0.001  # outputs are always millimetres in 16-bit PNGs
 
 
@@ -46,6 +47,8 @@ def write_frame_outputs(out_dir: Path, color: np.ndarray, raw: np.ndarray, resul
     write_depth_png(out_dir / "depth_completed.png", completed, PNG_DEPTH_SCALE)
     write_depth_npy(out_dir / "depth_completed.npy", completed)
     write_depth_png(out_dir / "depth_cleaned.png", result.cleaned, PNG_DEPTH_SCALE)
+    write_normals_png(out_dir / "normals.png", result.normals)  # the guidance used, predicted or given
+    write_boundaries_png(out_dir / "boundaries.png", result.boundaries)
     panels = [("raw", raw), ("cleaned", result.cleaned), ("completed", completed)]
     if truth is not None:
         panels.append(("ground truth", truth))

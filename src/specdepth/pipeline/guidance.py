@@ -1,0 +1,127 @@
+"""The networks' stage: colour image -> surface normals and boundary probability at the depth's size.
+
+The shipped networks learned at one image scale: the training camera's focal length in pixels
+(``training.data.settings.camera.fx`` of the model card, 177.8 px at 128²). A D435 colour image at
+424×240 has fx ≈ 307 px, so an object of a given size and distance covers 1.7× more pixels than
+any object the network saw. :func:`network_scale` resizes the colour so that its focal length
+matches the training one ("matched", the default): the network then sees objects at their familiar
+size, and runs on 0.58² = 1/3 of the pixels. The maps are resized back to the depth's size
+(normals renormalised) so every later stage works at the depth's resolution.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from specdepth.camera import Intrinsics
+from specdepth.errors import InputError
+from specdepth.nets.card import WEIGHTS_DIR
+
+#: The shipped joint normals + boundary network (``specdepth/nets/weights/``).
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "joint-unet-resnet18.safetensors"
+#: Never shrink the network input below this many pixels on its short side (the U-Net's stride
+#: is 32: fewer than ~64 pixels leave it almost no spatial context).
+MIN_SIDE_PX = 96
+#: Nor enlarge it more than this (an enlarged small image adds cost, not detail).
+MAX_UPSCALE = 2.0
+
+
+@dataclass
+class Guidance:
+    """normals: float32 (H, W, 3) unit, OpenCV camera frame, towards the camera; boundaries:
+    float32 (H, W) probability (1 = boundary); both at the depth's size. ``network_size`` is the
+    (width, height) the network ran at; ``seconds`` the wall time of resize + network + resize."""
+
+    normals: np.ndarray
+    boundaries: np.ndarray
+    network_size: tuple[int, int]
+    seconds: float
+
+
+def training_focal_px(card: dict) -> float | None:
+    """The training camera's fx in pixels from a model card (None when the card has no camera)."""
+    try:
+        camera = card["training"]["data"]["settings"]["camera"]
+        return float(camera["fx"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def network_scale(intrinsics: Intrinsics, card: dict, scale: str | float = "matched") -> float:
+    """Factor by which the colour image is resized before the network.
+
+    ``scale``: "matched" (the training focal length / the image's), "full" (1.0) or a number.
+    A matched scale is clamped so the short side keeps at least MIN_SIDE_PX pixels and the
+    image is enlarged at most MAX_UPSCALE times.
+    """
+    if scale == "full":
+        return 1.0
+    if scale != "matched":
+        factor = float(scale)
+        if not 0.05 <= factor <= 4.0:
+            raise InputError(f"network scale must be 'matched', 'full' or a factor in [0.05, 4], got {scale}")
+        return factor
+    train_fx = training_focal_px(card)
+    if train_fx is None:
+        return 1.0
+    factor = train_fx / intrinsics.fx
+    short_side = min(intrinsics.width, intrinsics.height)
+    return float(min(max(factor, MIN_SIDE_PX / short_side), MAX_UPSCALE))
+
+
+def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Area averaging when shrinking (no aliasing), bilinear when enlarging. size = (w, h)."""
+    h, w = image.shape[:2]
+    if (w, h) == size:
+        return image
+    shrinking = size[0] * size[1] < w * h
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR)
+
+
+class GuidancePredictor:
+    """A loaded network plus the scale policy; :meth:`predict` gives :class:`Guidance`.
+
+    ``weights`` defaults to the shipped joint network; the backend follows the file (``.onnx``:
+    ONNX Runtime, core install; ``.safetensors``: PyTorch, with bf16 autocast unless ``bf16=False``).
+    """
+
+    def __init__(self, weights: str | Path | None = None, scale: str | float = "matched",
+                 threads: int | None = None, bf16: bool = True) -> None:
+        from specdepth.nets.predict import load_predictor
+
+        self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+        self.predictor = load_predictor(self.weights, bf16=bf16, threads=threads)
+        missing = {"normals", "boundary"} - set(self.predictor.outputs)
+        if missing:
+            raise InputError(f"{self.weights}: the network has no {' or '.join(sorted(missing))} output; "
+                             "the pipeline needs a joint normals + boundary network (or give the maps as files)")
+        self.scale = scale
+        network_scale(Intrinsics(width=100, height=100, fx=100, fy=100, cx=50, cy=50), {}, scale)  # validates
+
+    @property
+    def name(self) -> str:
+        return self.predictor.card.get("name", self.weights.stem)
+
+    def predict(self, color: np.ndarray, intrinsics: Intrinsics) -> Guidance:
+        """color: uint8 (H, W, 3) RGB aligned with the depth; intrinsics: of that (H, W)."""
+        start = time.perf_counter()
+        h, w = color.shape[:2]
+        factor = network_scale(intrinsics, self.predictor.card, self.scale)
+        size = (max(1, round(w * factor)), max(1, round(h * factor)))
+        prediction = self.predictor.predict(np.ascontiguousarray(_resize(color, size)))
+        normals = _resize(prediction.normals, (w, h))
+        normals = normals / np.maximum(np.linalg.norm(normals, axis=2, keepdims=True), 1e-12)
+        boundaries = np.clip(_resize(prediction.boundary, (w, h)), 0.0, 1.0)
+        return Guidance(normals=normals.astype(np.float32), boundaries=boundaries.astype(np.float32),
+                        network_size=size, seconds=time.perf_counter() - start)
+
+    def describe(self) -> dict:
+        """What the report records about the networks."""
+        return {"weights": str(self.weights), "name": self.name, "backend": self.predictor.backend,
+                "sha256": self.predictor.card.get("sha256"), "scale": self.scale,
+                "training_fx_px": training_focal_px(self.predictor.card)}
