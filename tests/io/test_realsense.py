@@ -1,4 +1,3 @@
-import gc
 import json
 import sys
 from pathlib import Path
@@ -94,69 +93,6 @@ def test_real_bag_info():
 W, H = 8, 6
 
 
-def _record(path, depth_frames, color_frames=None, depth_scale=0.001, color_format="rgb8", fps=(30, 30)):
-    """Record ``[(timestamp_ms, image), ...]`` per stream with a software device; returns the
-    path written. librealsense 2.56+ writes ROS 2 .db3 files only (it refuses a .bag name)."""
-    rs = _rs()
-
-    def intrinsics():
-        k = rs.intrinsics()
-        k.width, k.height, k.ppx, k.ppy, k.fx, k.fy = W, H, 3.5, 2.5, 10.0, 10.0
-        k.model, k.coeffs = rs.distortion.none, [0.0] * 5
-        return k
-
-    def add_stream(sensor, kind, uid, rate, bpp, fmt):
-        stream = rs.video_stream()
-        stream.type, stream.index, stream.uid, stream.width, stream.height = kind, 0, uid, W, H
-        stream.fps, stream.bpp, stream.fmt, stream.intrinsics = rate, bpp, fmt, intrinsics()
-        return sensor.add_video_stream(stream)
-
-    device = rs.software_device()
-    depth_sensor = device.add_sensor("Depth")
-    depth_sensor.add_read_only_option(rs.option.depth_units, depth_scale)
-    depth_profile = add_stream(depth_sensor, rs.stream.depth, 0, fps[0], 2, rs.format.z16)
-    events = [(t, 0, depth_sensor, depth_profile, image, 2) for t, image in depth_frames]
-    if color_frames is not None:
-        color_sensor = device.add_sensor("Color")
-        bpp = {"rgb8": 3, "bgr8": 3, "rgba8": 4}[color_format]
-        color_profile = add_stream(color_sensor, rs.stream.color, 1, fps[1], bpp, getattr(rs.format, color_format))
-        # same intrinsics, identity extrinsics: alignment maps every pixel onto itself
-        identity = rs.extrinsics()
-        identity.rotation, identity.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
-        depth_profile.register_extrinsics_to(color_profile, identity)
-        events += [(t, 1, color_sensor, color_profile, image, bpp) for t, image in color_frames]
-    try:
-        recorder = rs.recorder(str(path), device)
-    except RuntimeError as err:
-        if ".db3" not in str(err):
-            raise
-        path = Path(path).with_suffix(".db3")
-        recorder = rs.recorder(str(path), device)
-    recording = recorder.query_sensors()
-    queue = rs.frame_queue(1000, True)
-    for sensor in recording:
-        sensor.open(sensor.get_stream_profiles()[0])
-        sensor.start(queue)
-    numbers = [0, 0]
-    for t, stream, sensor, profile, image, bpp in sorted(events, key=lambda e: (e[0], e[1])):
-        frame = rs.software_video_frame()
-        frame.pixels = np.ascontiguousarray(image)
-        frame.bpp, frame.stride = bpp, W * bpp
-        frame.timestamp, frame.frame_number = t, numbers[stream]
-        frame.domain = rs.timestamp_domain.hardware_clock
-        frame.profile = profile.as_video_stream_profile()
-        if stream == 0:
-            frame.depth_units = depth_scale
-        sensor.on_video_frame(frame)
-        numbers[stream] += 1
-    for sensor in recording:
-        sensor.stop()
-        sensor.close()
-    del recording, recorder, queue, events
-    gc.collect()  # the file is finalised when the recorder is destroyed
-    return path
-
-
 def _synthetic(n):
     """n frames at 30 fps: depth 1000 + 7k units (a hole at (1, 1) in frame 2), colour (k, 5, 200)."""
     depth = [np.full((H, W), 1000 + 7 * k, np.uint16) for k in range(n)]
@@ -171,9 +107,9 @@ def _at_30fps(images):
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
+def recording(tmp_path_factory, record_realsense):
     depth, colors = _synthetic(6)
-    path = _record(tmp_path_factory.mktemp("rec") / "synthetic.bag", _at_30fps(depth), _at_30fps(colors), depth_scale=0.0001)
+    path = record_realsense(tmp_path_factory.mktemp("rec") / "synthetic.bag", _at_30fps(depth), _at_30fps(colors), depth_scale=0.0001)
     return path, depth, colors
 
 
@@ -225,20 +161,20 @@ def test_closing_early_stops_playback(recording):
     assert list(frames) == []
 
 
-def test_bgr_colour_stream_is_converted(tmp_path):
+def test_bgr_colour_stream_is_converted(tmp_path, record_realsense):
     depth, colors = _synthetic(2)
     bgr = [np.ascontiguousarray(c[..., ::-1]) for c in colors]
-    path = _record(tmp_path / "bgr.bag", _at_30fps(depth), _at_30fps(bgr), color_format="bgr8")
+    path = record_realsense(tmp_path / "bgr.bag", _at_30fps(depth), _at_30fps(bgr), color_format="bgr8")
     frames = list(read_bag(path))
     np.testing.assert_array_equal(frames[1].color, colors[1])
     assert frames[1].depth_scale == 0.001
 
 
-def test_depth_at_twice_the_colour_rate_pairs_by_nearest_timestamp(tmp_path):
+def test_depth_at_twice_the_colour_rate_pairs_by_nearest_timestamp(tmp_path, record_realsense):
     # depth at 60 fps (t = 0, 16.7, 33.3, ...), colour at 30 fps 2 ms later than every other depth
     depth = [(1000.0 * k / 60, np.full((H, W), 500 + k, np.uint16)) for k in range(8)]
     colors = [(2.0 + 1000.0 * k / 30, np.full((H, W, 3), k, np.uint8)) for k in range(4)]
-    path = _record(tmp_path / "rates.bag", depth, colors, fps=(60, 30))
+    path = record_realsense(tmp_path / "rates.bag", depth, colors, fps=(60, 30))
     frames = list(read_bag(path, align_to_color=False))
     assert [f.index for f in frames] == [0, 1, 2, 3]
     assert [round(float(f.depth[0, 0]) * 1000) for f in frames] == [500, 502, 504, 506]
@@ -246,9 +182,9 @@ def test_depth_at_twice_the_colour_rate_pairs_by_nearest_timestamp(tmp_path):
     np.testing.assert_allclose([f.timestamp_ms for f in frames], [0.0, 33.333, 66.667, 100.0], atol=1e-3)
 
 
-def test_recording_without_colour_is_refused(tmp_path):
+def test_recording_without_colour_is_refused(tmp_path, record_realsense):
     depth, _ = _synthetic(2)
-    path = _record(tmp_path / "depth_only.bag", _at_30fps(depth))
+    path = record_realsense(tmp_path / "depth_only.bag", _at_30fps(depth))
     with pytest.raises(InputError, match=r"depth_only\.(bag|db3).*no colour stream"):
         read_bag(path)
 

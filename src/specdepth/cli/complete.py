@@ -75,12 +75,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      help="batch: every sub-folder of DIR holding a colour image, a raw depth and intrinsics "
                           "(color.png|jpg, raw_depth.png|depth_raw.png|depth.png|depth.exr, camera.json|"
                           "intrinsics.json); results in OUT/<sub-folder>/, finished frames are skipped on a rerun")
+    add_correction_options(p, overrides=True)
+    p.add_argument("--scale-intrinsics", action="store_true",
+                   help="rescale intrinsics given for another resolution to the depth's")
+    p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
+    p.set_defaults(run=run)
+
+
+def add_correction_options(p: argparse.ArgumentParser, overrides: bool = False) -> None:
+    """The networks', removal and optimisation options (shared by complete and capture);
+    ``overrides`` adds --normals/--boundaries."""
     net = p.add_argument_group("normals and boundaries")
-    net.add_argument("--normals", type=Path, default=None,
-                     help="use these surface normals (H,W,3 EXR or .npy, OpenCV camera frame, towards the camera) "
-                          "instead of the network's")
-    net.add_argument("--boundaries", type=Path, default=None,
-                     help="use this depth-boundary probability (H,W PNG or .npy, 1 = boundary) instead of the network's")
+    if overrides:
+        net.add_argument("--normals", type=Path, default=None,
+                         help="use these surface normals (H,W,3 EXR or .npy, OpenCV camera frame, towards the "
+                              "camera) instead of the network's")
+        net.add_argument("--boundaries", type=Path, default=None,
+                         help="use this depth-boundary probability (H,W PNG or .npy, 1 = boundary) instead of the "
+                              "network's")
     net.add_argument("--weights", type=Path, default=None,
                      help="network weights (.safetensors or .onnx with its .json card; default: the shipped "
                           "joint-unet-resnet18)")
@@ -108,10 +120,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     opt.add_argument("--tolerance", type=float, default=1e-8, metavar="T",
                      help="multigrid stop: relative diagonally scaled residual (default 1e-8; 1e-7 was at most "
                           "0.06 mm from the exact minimiser in our tests and took 2-4 fewer iterations)")
-    p.add_argument("--scale-intrinsics", action="store_true",
-                   help="rescale intrinsics given for another resolution to the depth's")
-    p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
-    p.set_defaults(run=run)
 
 
 def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
@@ -353,14 +361,14 @@ def _finished(frame_out: Path, folder: FrameFolder) -> bool:
     if not report_path.is_file():
         return False
     try:
-        report = read_json(report_path)
+        report = read_json(report_path, "a specdepth report")
     except InputError:
         return False
     return report.get("inputs", {}).get("depth") == str(folder.depth)
 
 
 def _batch_summary(out: Path, folders: list[FrameFolder]) -> dict:
-    reports = [read_json(out / f.name / "report.json") for f in folders]
+    reports = [read_json(out / f.name / "report.json", "a specdepth report") for f in folders]
     stages = ("networks", "removal", "optimisation", "total")
     return {"frames": [f.name for f in folders],
             "mean_seconds": {s: float(np.mean([r["timings"].get(s, 0.0) for r in reports])) for s in stages},

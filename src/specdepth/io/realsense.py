@@ -35,6 +35,9 @@ from specdepth.io.frame import RGBDFrame
 
 _POLL_MS = 50  # playback: how long one wait for a frame lasts before checking for the end
 _STALL_MS = 10000  # playback: no frame for this long while still playing is an error, not a hang
+# playback: after the file reports "stopped", wait this long for the SDK threads' last callbacks
+# (150 ms lost the only frame of a one-frame file on a loaded 2-core machine)
+_END_GRACE_MS = 600
 _QUEUE_FRAMES = 8  # frames read ahead of the conversion (bounds memory on long recordings)
 _INSTALL_HINT = "install the realsense extra: pip install 'specdepth[realsense]' (and Debian's libusb-1.0-0)"
 
@@ -280,7 +283,7 @@ class _BagPlayback:
                 yield frame
             elif self._playback.current_status() == self._rs.playback_status.stopped:
                 stopped_polls += 1
-                if stopped_polls >= 3:  # the last callbacks may still be on their way
+                if stopped_polls * _POLL_MS >= _END_GRACE_MS:  # the last callbacks may still be on their way
                     return
             else:
                 idle_polls += 1
