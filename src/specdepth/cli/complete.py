@@ -103,7 +103,11 @@ def add_correction_options(p: argparse.ArgumentParser, overrides: bool = False) 
     rem = p.add_argument_group("wrong-depth removal")
     rem.add_argument("--no-cleanup", action="store_true", help="skip wrong-depth removal (complete the raw depth as is)")
     rem.add_argument("--no-boundary-removal", action="store_true", help="skip removal step (a): depth on boundaries")
-    rem.add_argument("--no-normal-removal", action="store_true", help="skip removal step (b): normal disagreement")
+    rem.add_argument("--no-normal-removal", action="store_true",
+                     help="skip removal step (b), normal disagreement, also with normals given by --normals")
+    rem.add_argument("--normal-removal-on-predicted", action="store_true",
+                     help="run step (b) on the network's normals too (the thesis's pipeline; off by default: "
+                          "on our validation scenes it removed more correct depth than wrong, see README)")
     rem.add_argument("--no-opening", action="store_true", help="skip removal step (c): morphological opening")
     rem.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
                      help="boundary probability threshold for removal (default: Otsu's threshold)")
@@ -143,7 +147,8 @@ def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
     weights = CompletionWeights(data=args.lambda_data, smoothness=args.lambda_smooth, normal=args.lambda_normal)
     if not 0 < args.tolerance < 1:
         raise InputError(f"--tolerance must be between 0 and 1, got {args.tolerance}")
-    return CorrectionConfig(cleanup=cleanup, weights=weights, solver=args.solver, tolerance=args.tolerance)
+    return CorrectionConfig(cleanup=cleanup, weights=weights, solver=args.solver, tolerance=args.tolerance,
+                            normals_step_on_predicted=args.normal_removal_on_predicted)
 
 
 def network_scale_arg(text: str) -> str | float:
@@ -175,7 +180,7 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
         **report,
         "size": {"width": depth.shape[1], "height": depth.shape[0]},
         "intrinsics": intrinsics.to_dict(),
-        "config": config.to_dict(),
+        "config": result.config.to_dict(),
         "networks": result.networks,
         "removal": None if result.cleanup is None else {
             "pixels_removed": result.cleanup.counts,

@@ -6,7 +6,7 @@ stages alone, for normals and boundaries from any other source (ground truth, an
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -19,16 +19,34 @@ from specdepth.pipeline.guidance import GuidancePredictor
 
 @dataclass(frozen=True)
 class CorrectionConfig:
-    """Everything that decides the result; saved in every report."""
+    """Everything that decides the result; saved in every report.
+
+    ``normals_step_on_predicted``: whether removal step (b) (normal disagreement) also runs when
+    the normals come from the shipped network rather than from the caller. Off by default: the
+    thesis's 30° test assumes normals that are "almost always" within 30° of the truth; ours are
+    not (17.9° mean, 86 % within 30° on synthetic validation; 32.7° mean on real ClearGrasp
+    frames), and on the validation scenes (val424, seed 300, 12 frames) the step removed 34 % of
+    the correct object depth and 11 % of the wrong, raising the object RMSE from 36.7 to 53.2 mm.
+    Given normals (ground truth, a better network) keep the step as configured in ``cleanup``.
+    """
 
     cleanup: CleanupConfig | None = field(default_factory=CleanupConfig)  # None: keep all raw depth
     weights: CompletionWeights = field(default_factory=CompletionWeights)
     solver: str = "multigrid"
     tolerance: float = 1e-8
+    normals_step_on_predicted: bool = False
 
     def to_dict(self) -> dict:
         return {"cleanup": asdict(self.cleanup) if self.cleanup else None, "weights": self.weights.to_dict(),
-                "solver": self.solver, "tolerance": self.tolerance}
+                "solver": self.solver, "tolerance": self.tolerance,
+                "normals_step_on_predicted": self.normals_step_on_predicted}
+
+    def for_predicted_normals(self) -> "CorrectionConfig":
+        """The config that runs when the normals are the network's (step (b) off unless
+        ``normals_step_on_predicted``)."""
+        if self.cleanup is None or self.normals_step_on_predicted or not self.cleanup.remove_normal_disagreement:
+            return self
+        return replace(self, cleanup=replace(self.cleanup, remove_normal_disagreement=False))
 
 
 @dataclass
@@ -44,6 +62,7 @@ class CorrectionResult:
     normals: np.ndarray | None = None  # float32 (H, W, 3), the guidance used
     boundaries: np.ndarray | None = None  # float32 (H, W)
     networks: dict | None = None  # what predicted them (GuidancePredictor.describe), None = given
+    config: CorrectionConfig | None = None  # the config that ran (correct_frame)
 
 
 def correct_depth(depth: np.ndarray, normals: np.ndarray, boundaries: np.ndarray, intrinsics: Intrinsics,
@@ -67,7 +86,7 @@ def correct_depth(depth: np.ndarray, normals: np.ndarray, boundaries: np.ndarray
     t2 = time.perf_counter()
     return CorrectionResult(completed=completion.depth, cleaned=cleaned, cleanup=cleanup, completion=completion,
                             timings={"removal": t1 - t0, "optimisation": t2 - t1, "total": t2 - t0},
-                            normals=normals, boundaries=boundaries)
+                            normals=normals, boundaries=boundaries, config=config)
 
 
 def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
@@ -78,6 +97,8 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     color: uint8 (H, W, 3) RGB aligned with ``depth`` (H, W) metres (0 = none); intrinsics of
     that size. ``normals`` / ``boundaries`` given as arrays override the networks' (both given:
     no network runs, ``predictor`` may be None). timings: networks, removal, optimisation, total.
+    Predicted normals switch removal step (b) off unless ``config.normals_step_on_predicted``
+    (see :class:`CorrectionConfig`); ``result.config`` is the config that ran.
     """
     t0 = time.perf_counter()
     networks = None
@@ -88,9 +109,12 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
         normals = guidance.normals if normals is None else normals
         boundaries = guidance.boundaries if boundaries is None else boundaries
         networks = {**predictor.describe(), "network_size": list(guidance.network_size)}
+        if normals is guidance.normals:
+            config = config.for_predicted_normals()
     t1 = time.perf_counter()
     result = correct_depth(depth, normals, boundaries, intrinsics, config)
     result.networks = networks
+    result.config = config
     result.timings = {"networks": t1 - t0, "removal": result.timings["removal"],
                       "optimisation": result.timings["optimisation"], "total": time.perf_counter() - t0}
     return result
