@@ -63,3 +63,24 @@ def test_mean_over_images_averages_per_image():
     m = mean_over_images([a, b, empty])
     assert m == {"rmse": 2.0, "mae": 1.0, "count": 40, "images": 2}
     assert mean_over_images([])["images"] == 0
+
+
+def test_removal_counts_and_result():
+    from specdepth.eval.metrics import removal_counts, removal_result
+
+    truth = np.full((2, 4), 0.5)
+    truth[1, 3] = 0.0  # no truth: never counted
+    raw = truth.copy()
+    raw[0, :2] = 0.6  # wrong by 100 mm
+    raw[0, 2] = 0.505  # off by 5 mm: not wrong
+    raw[1, 3] = 0.9
+    removed = np.zeros((2, 4), bool)
+    removed[0, 0] = removed[0, 2] = removed[1, 3] = True
+    c = removal_counts(removed, raw, truth)
+    assert c == {"removed": 2, "removed_wrong": 1, "wrong": 2}
+    r = removal_result(c)
+    assert r["precision"] == 0.5 and r["recall"] == 0.5
+    only_left = np.zeros((2, 4), bool)
+    only_left[:, :1] = True
+    assert removal_counts(removed, raw, truth, only_left) == {"removed": 1, "removed_wrong": 1, "wrong": 1}
+    assert math.isnan(removal_result({"removed": 0, "removed_wrong": 0, "wrong": 0})["precision"])

@@ -1,80 +1,111 @@
-"""``specdepth demo``: the whole correction on a bundled synthetic example with ground truth.
+"""``specdepth demo``: the whole correction on the bundled example frames, measured against truth.
 
-Until the networks exist the example's exact normals and boundaries stand in for predictions.
-The example is made by :mod:`specdepth.synthetic` (an analytic table-and-objects scene with a
-D435-like raw depth: holes at silhouettes and highlights, a wrong-depth reflection patch)."""
+The example (``specdepth/data/demo/``, 752 KB) is three frames of ``specdepth generate --camera
+d435_424x240 --sensor stereo --samples 32 --seed 900`` (samples 0, 2, 3): Blender renders of
+objects on a table, the simulated D435 raw depth (holes and wrong depth on shiny objects) and the
+ground truth. Each frame runs the shipped networks, the removal and the optimisation exactly as
+``specdepth complete`` does; the metrics put the result beside the raw depth, OpenCV's Telea
+inpainting and Zhang & Funkhouser's optimisation without removal.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from specdepth.camera import save_intrinsics
+import cv2
+import numpy as np
+
 from specdepth.cli.checks import prepare_output_dir
-from specdepth.cli.complete import FrameFiles, complete_files, print_summary
-from specdepth.cli.console import console, stage
-from specdepth.eval.metrics import depth_metrics
-from specdepth.io import (read_depth, write_boundaries_png, write_color, write_depth_exr, write_depth_png,
-                          write_normals_exr)
-from specdepth.pipeline import CorrectionConfig, correct_depth
+from specdepth.cli.complete import correct_and_write, load_guidance
+from specdepth.cli.console import console, progress_bar
+from specdepth.eval.baselines import telea_fill
+from specdepth.eval.datasets import REGIONS, generator_sources
+from specdepth.eval.runner import region_metrics
+from specdepth.io.atomic import atomic_write
+from specdepth.io import read_depth
 from specdepth.jsonfile import write_json
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.pipeline import CorrectionConfig, correct_depth
+
+DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "demo"
+METHODS = (("raw", "raw D435"), ("telea", "Telea inpainting"), ("zhang_funkhouser", "Zhang & Funkhouser"),
+           ("completed", "specdepth"))
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the correction on a bundled synthetic example and measure it",
-                       description="Write a synthetic D435-like frame with ground truth to OUT/inputs, correct it "
-                                   "into OUT, and print the error against the truth.")
+    p = sub.add_parser("demo", help="run the correction on the bundled example frames and measure it",
+                       description="Correct the three bundled synthetic D435 frames (networks, removal, "
+                                   "optimisation) into OUT/<frame>/, write OUT/demo_comparison.png (colour | raw | "
+                                   "cleaned | completed | ground truth per frame) and OUT/metrics.json, and print "
+                                   "the error against the truth beside the baselines.")
     p.add_argument("-o", "--output", type=Path, default=Path("demo_output"), help="output folder (default demo_output)")
-    p.add_argument("--seed", type=int, default=3, help="scene seed (default 3)")
-    p.add_argument("--width", type=int, default=424, help="image width (default 424, the thesis's D435 setting)")
-    p.add_argument("--height", type=int, default=240, help="image height (default 240)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for the network (default: all)")
     p.set_defaults(run=run)
 
 
-def write_example(inputs: Path, seed: int, width: int, height: int):
-    """Write the example's input files into ``inputs``; returns (FrameFiles, scene)."""
-    scene = make_tabletop_scene(width, height, seed)
-    files = FrameFiles(inputs / "color.png", inputs / "depth_raw.png", inputs / "intrinsics.json",
-                       inputs / "normals.exr", inputs / "boundaries.png")
-    write_color(files.color, scene.color)
-    write_depth_png(files.depth, scene.raw_depth, 0.001)
-    save_intrinsics(scene.intrinsics, files.intrinsics)
-    write_normals_exr(files.normals, scene.normals)
-    write_boundaries_png(files.boundaries, scene.boundary)
-    write_depth_exr(inputs / "depth_truth.exr", scene.depth)
-    return files, scene
+def stack_figures(paths: list[Path], out: Path) -> None:
+    """The per-frame comparison PNGs one above the other (padded white to the widest)."""
+    images = [cv2.imread(str(p), cv2.IMREAD_COLOR) for p in paths]
+    width = max(im.shape[1] for im in images)
+    rows = [cv2.copyMakeBorder(im, 0, 0, 0, width - im.shape[1], cv2.BORDER_CONSTANT, value=(255, 255, 255))
+            for im in images]
+    with atomic_write(out) as tmp:
+        if not cv2.imwrite(str(tmp), cv2.vconcat(rows)):
+            raise OSError(f"{out}: could not write the figure")
 
 
-def evaluate(scene, maps: dict) -> dict:
-    """Errors of each depth map in ``maps`` against the truth: everywhere, on the raw holes, on
-    the simulated wrong-depth (reflection) patch, on the objects."""
-    regions = {"all": None, "raw_holes": scene.hole_mask, "wrong_patch": scene.reflection_mask,
-               "objects": scene.object_mask > 0}
-    return {region: {name: depth_metrics(depth, scene.depth, mask) for name, depth in maps.items()}
-            for region, mask in regions.items()}
+def mean_metrics(per_frame: list[dict]) -> dict:
+    """method -> region -> metric: the mean over frames (NaN-free frames only)."""
+    out: dict = {}
+    for method, _ in METHODS:
+        out[method] = {}
+        for region in REGIONS:
+            rows = [f[method][region] for f in per_frame]
+            out[method][region] = {k: float(np.nanmean([r[k] for r in rows])) if any(np.isfinite(r[k]) for r in rows)
+                                   else float("nan") for k in rows[0]}
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
-    out_dir = prepare_output_dir(args.output, [], ())
-    inputs = prepare_output_dir(out_dir / "inputs", [], ())
-    with stage(f"making the example (seed {args.seed}, {args.width}x{args.height})"):
-        files, scene = write_example(inputs, args.seed, args.width, args.height)
-    report = complete_files(files, out_dir, CorrectionConfig(), truth=scene.depth)
-
-    raw = read_depth(files.depth)
-    with stage("baseline: the optimisation without wrong-depth removal (Zhang & Funkhouser)"):
-        baseline = correct_depth(raw, scene.normals, scene.boundary, scene.intrinsics,
-                                 CorrectionConfig(cleanup=None)).completed
-    maps = {"raw": raw, "cleaned": read_depth(out_dir / "depth_cleaned.png"),
-            "no_removal": baseline, "completed": read_depth(out_dir / "depth_completed.npy")}
-    metrics = evaluate(scene, maps)
-    write_json(out_dir / "metrics.json", metrics)
-    print_summary(report, out_dir)
-    console.print("error against ground truth (RMSE mm; raw and cleaned on their valid pixels; "
-                  "no_removal = completion of the raw depth as it is):")
-    for region, rows in metrics.items():
-        cells = "  ".join(f"{name} {1000 * m['rmse']:.1f}" for name, m in rows.items() if m["count"])
-        console.print(f"  {region:>11}: {cells}")
-    console.print(f"figure: [bold]{out_dir / 'comparison.png'}[/bold]; metrics: {out_dir / 'metrics.json'}")
+    out = prepare_output_dir(args.output, [], ())
+    sources = generator_sources(DEMO_DATA, dataset="demo")
+    predictor = load_guidance(threads=args.threads)
+    config = CorrectionConfig()
+    per_frame, figures = [], []
+    with progress_bar(len(sources), "correcting the example frames") as advance:
+        for source in sources:
+            frame = source.load()
+            frame_out = prepare_output_dir(out / frame.name, [], ())
+            report = {"inputs": {"demo_frame": str(DEMO_DATA / frame.name)}, "depth_scale_m_per_unit": 0.001}
+            report = correct_and_write(frame.color, frame.raw, frame.intrinsics, frame_out, config, predictor,
+                                       report, truth=frame.truth, source=DEMO_DATA / frame.name, quiet=True)
+            completed = read_depth(frame_out / "depth_completed.npy")
+            # The same predicted guidance for the Zhang & Funkhouser row: only the removal differs.
+            guidance = predictor.predict(frame.color, frame.intrinsics)
+            zf = correct_depth(frame.raw, guidance.normals, guidance.boundaries, frame.intrinsics,
+                               CorrectionConfig(cleanup=None)).completed
+            maps = {"raw": frame.raw, "telea": telea_fill(frame.raw), "zhang_funkhouser": zf, "completed": completed}
+            per_frame.append({m: region_metrics(maps[m], frame, sparse=(m == "raw")) for m, _ in METHODS})
+            per_frame[-1]["timings"] = report["timings"]
+            figures.append(frame_out / "comparison.png")
+            advance()
+    stack_figures(figures, out / "demo_comparison.png")
+    metrics = {"frames": [s.name for s in sources], "mean_over_frames": mean_metrics(per_frame),
+               "per_frame": per_frame}
+    write_json(out / "metrics.json", metrics)
+    print_table(metrics["mean_over_frames"], per_frame)
+    console.print(f"figure: [bold]{out / 'demo_comparison.png'}[/bold]; per frame: {out}/<frame>/; "
+                  f"metrics: {out / 'metrics.json'}")
     return 0
+
+
+def print_table(mean: dict, per_frame: list[dict]) -> None:
+    console.print("RMSE against ground truth, mm, mean over the 3 frames (raw: on its valid pixels):")
+    console.print(f"  {'method':<20}" + "".join(f"{r:>10}" for r in REGIONS) + f"{'coverage':>10}")
+    for method, label in METHODS:
+        cells = "".join(f"{1000 * mean[method][r]['rmse']:>10.1f}" for r in REGIONS)
+        console.print(f"  {label:<20}{cells}{100 * mean[method]['all']['coverage']:>9.1f}%")
+    totals = [f["timings"]["total"] for f in per_frame]
+    console.print(f"wall time per frame: {np.mean(totals):.3f} s (networks "
+                  f"{np.mean([f['timings']['networks'] for f in per_frame]):.3f} s, optimisation "
+                  f"{np.mean([f['timings']['optimisation'] for f in per_frame]):.3f} s)")

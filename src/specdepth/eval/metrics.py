@@ -46,7 +46,8 @@ def depth_metrics(
     """Depth errors of one image.
 
     Args:
-        pred, truth: (H, W) planar depth in metres; 0 = no depth.
+        pred, truth: (H, W) planar depth in metres; 0 = no depth (so is a negative or
+            non-finite value: it is not a depth).
         mask: optional bool (H, W): evaluate only inside it (e.g. an object mask).
         require_prediction: True (default) evaluates only where ``pred`` > 0; False also
             counts pixels the prediction left empty (they fail every delta and add their full
@@ -60,7 +61,7 @@ def depth_metrics(
     truth = np.asarray(truth, dtype=np.float64)
     if pred.shape != truth.shape or pred.ndim != 2:
         raise ValueError(f"pred and truth must be (H, W) of one shape, got {pred.shape} and {truth.shape}")
-    pred = np.where(np.isfinite(pred), pred, 0.0)
+    pred = np.where(np.isfinite(pred) & (pred > 0), pred, 0.0)  # a negative "depth" would pass every delta
     valid = _mask(truth.shape, mask, "depth") & np.isfinite(truth) & (truth > 0)
     if require_prediction:
         valid &= pred > 0
@@ -331,3 +332,40 @@ def boundary_ois(per_image_counts: Iterable[np.ndarray]) -> float:
     of :func:`boundary_counts`; NaN when no image has a true boundary."""
     best = [float(boundary_prf(c)[2].max()) for c in per_image_counts if np.asarray(c)[0, 3] > 0]
     return float(np.mean(best)) if best else math.nan
+
+
+# ---------------------------------------------------------------------------------------------
+# Wrong-depth removal as a classification: how much of what a step removed was wrong.
+#
+# A raw pixel is wrong when it has depth and the truth too, and they differ by more than
+# WRONG_DEPTH_M (10 mm, as :data:`specdepth.eval.sensor_stats.WRONG_MM` and DESIGN.md's "wrong by
+# > 10 mm"). precision = wrong pixels removed / pixels removed (with truth); recall = wrong pixels
+# removed / wrong pixels. Dataset figures pool the counts over frames before dividing.
+
+WRONG_DEPTH_M = 0.010
+REMOVAL_KEYS = ("removed", "removed_wrong", "wrong")
+
+
+def removal_counts(removed: np.ndarray, raw: np.ndarray, truth: np.ndarray, mask: np.ndarray | None = None) -> dict[str, int]:
+    """Counts of one frame: {"removed" (pixels with truth removed), "removed_wrong" (of them, wrong),
+    "wrong" (wrong raw pixels)}, inside ``mask`` when given.
+
+    Args:
+        removed: bool (H, W), the pixels a removal step took depth from.
+        raw, truth: (H, W) metres, 0 = no depth.
+        mask: optional bool (H, W).
+    """
+    raw = np.asarray(raw, dtype=np.float64)
+    truth = np.asarray(truth, dtype=np.float64)
+    region = _mask(truth.shape, mask, "depth") & (truth > 0) & np.isfinite(truth)
+    wrong = region & (raw > 0) & (np.abs(raw - truth) > WRONG_DEPTH_M)
+    removed = np.asarray(removed, dtype=bool) & region
+    return {"removed": int(removed.sum()), "removed_wrong": int((removed & wrong).sum()), "wrong": int(wrong.sum())}
+
+
+def removal_result(counts: dict[str, int]) -> dict[str, float]:
+    """{"precision", "recall"} (fractions; NaN for an empty denominator) from (summed) counts of
+    :func:`removal_counts`, with the counts."""
+    p = counts["removed_wrong"] / counts["removed"] if counts["removed"] else math.nan
+    r = counts["removed_wrong"] / counts["wrong"] if counts["wrong"] else math.nan
+    return {"precision": p, "recall": r, **{k: int(counts[k]) for k in REMOVAL_KEYS}}
