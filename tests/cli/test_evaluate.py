@@ -4,7 +4,6 @@ resume, and bad input: exit code 2, one line on stderr, nothing written."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 

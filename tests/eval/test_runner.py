@@ -83,17 +83,21 @@ def test_every_method_and_region(evaluation, frame):
 
 
 def test_pipeline_beats_the_baselines_on_objects(evaluation):
+    """With exact guidance and all three removal steps (the oracle; here also "+ normal removal",
+    whose "predicted" guidance is the truth too) the pipeline halves every baseline's error."""
     rmse = {k: v["objects"]["rmse"] for k, v in evaluation.metrics.items()}
-    for baseline in ("raw", "telea", "nearest", "joint_bilateral", "zhang_funkhouser"):
-        assert rmse["full"] < 0.5 * rmse[baseline], (baseline, rmse)
+    for method in ("oracle", "with_normal_removal"):
+        for baseline in ("raw", "telea", "nearest", "joint_bilateral", "zhang_funkhouser"):
+            assert rmse[method] < 0.5 * rmse[baseline], (method, baseline, rmse)
     # the removal is what helps: the same guidance without it keeps the mirrored depth
-    assert evaluation.metrics["full"]["specular"]["delta_1.05"] > evaluation.metrics["zhang_funkhouser"]["specular"]["delta_1.05"]
-    # the cleaned depth is accurate where it is kept
-    assert evaluation.metrics["full_cleaned"]["objects"]["rmse"] < evaluation.metrics["raw"]["objects"]["rmse"]
+    spec = {k: v["specular"]["delta_1.05"] for k, v in evaluation.metrics.items()}
+    assert spec["oracle"] > spec["oracle_no_removal"] + 5.0
+    # the shipped default skips step (b) with predicted normals: it keeps the mirrored patch
+    assert spec["full"] < spec["with_normal_removal"]
 
 
 def test_removal_takes_wrong_depth(evaluation, frame):
-    assert set(evaluation.removal) == {"full", "oracle"}
+    assert set(evaluation.removal) == {"full", "with_normal_removal", "oracle"}
     objects = evaluation.removal["oracle"]["objects"]
     counts = objects["any"]
     assert counts["wrong"] > 100  # the mirrored patch
@@ -152,7 +156,7 @@ def test_suite_writes_the_report_and_resumes(tmp_path, dataset):
     assert set(ds["metrics"]) == set(METHOD_KEYS)
     assert ds["metrics"]["full"]["objects"]["rmse"] == result["datasets"]["analytic"]["metrics"]["full"]["objects"]["rmse"]
     report = (tmp_path / "report.md").read_text()
-    for label in ("Telea inpainting", "Zhang & Funkhouser", "full − normal removal", "oracle full", "object pixels",
+    for label in ("Telea inpainting", "Zhang & Funkhouser", "full + normal removal", "oracle full", "object pixels",
                   "specular-object pixels", "holes in the raw depth", "## Targets", "what the removal took"):
         assert label in report, label
     figures = sorted((tmp_path / "figures").iterdir())

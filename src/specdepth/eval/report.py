@@ -48,7 +48,8 @@ def removal_table(removal: dict) -> list[str]:
     removing wrong depth (raw off by > 10 mm), over all pixels and on the objects."""
     lines = ["| guidance | step | removed (all) | precision | recall | removed (objects) | precision | recall |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]
-    names = {"full": "predicted", "oracle": "true (oracle)"}
+    names = {"full": "predicted (shipped default)", "with_normal_removal": "predicted, + step (b)",
+             "oracle": "true (oracle)"}
     for method, regions in removal.items():
         for step, title in STEP_TITLES.items():
             if step not in regions.get("all", {}):
@@ -100,6 +101,9 @@ def render_report(result: dict) -> str:
     for row in result["targets"]:
         value, required = _target_value(row)
         out.append(f"| {row['dataset']} | {row['target']} | {value} | {required} | {'yes' if row['met'] else '**no**'} |")
+    out += ["", "\"Every baseline\": raw depth (on its valid pixels), Telea, nearest and joint-bilateral fill, "
+            "Zhang & Funkhouser; the required value is the best of them on object RMSE. The accuracy targets apply "
+            "to the simulated sets, the Telea one to the real frames; latency is indicative only (see Timings)."]
     for name, ds in result["datasets"].items():
         size = "×".join(map(str, ds["size"])) if ds.get("size") else "mixed sizes"
         net = "×".join(map(str, ds["network_size"])) if ds.get("network_size") else "?"

@@ -8,10 +8,12 @@ pipeline variant. Methods (:data:`METHODS`):
 - ``zhang_funkhouser``: the global optimisation of the raw depth with the predicted guidance,
   no wrong-depth removal (the thesis's comparison, [ZF18]);
 - ``full_cleaned``: the full pipeline's depth after removal, before completion (sparse);
-- ``full``: the full pipeline (removal, then optimisation), predicted guidance;
-- ``no_boundary_removal``, ``no_normal_removal``, ``no_opening``: ``full`` with one removal step off;
-- ``boundary_removal_only``: ``full`` with removal step (a) alone;
-- ``oracle_normals``: ``full`` with the ground-truth normals and the predicted boundaries;
+- ``full``: the full pipeline as shipped (removal, then optimisation), predicted guidance; with
+  predicted normals it skips removal step (b) (``CorrectionConfig.normals_step_on_predicted``);
+- ``with_normal_removal``: ``full`` with step (b) on the predicted normals too (the thesis's
+  three steps); ``no_boundary_removal``, ``no_opening``: ``full`` without step (a) / (c);
+- ``oracle_normals``: ``full`` with the ground-truth normals (so with step (b)) and the
+  predicted boundaries;
 - ``oracle_no_removal``, ``oracle``: ``zhang_funkhouser`` and ``full`` with the ground-truth
   normals and boundaries instead of the networks': what perfect networks would give.
 
@@ -46,9 +48,9 @@ from specdepth.eval.sensor_stats import valid_fraction
 from specdepth.pipeline import CorrectionConfig, Guidance, correct_depth
 
 #: Bump when what a cached frame result means changes (methods, metrics, regions).
-EVAL_VERSION = 3
+EVAL_VERSION = 4
 #: Methods whose removal is scored as a classification (:func:`removal_stats`).
-REMOVAL_METHODS = ("full", "oracle")
+REMOVAL_METHODS = ("full", "with_normal_removal", "oracle")
 REMOVAL_STEPS = ("boundary", "normal_angle", "opening", "any")
 
 
@@ -67,16 +69,18 @@ METHODS = (
     Method("joint_bilateral", "joint-bilateral fill", False, "colour-guided propagation of the raw depth into the holes"),
     Method("zhang_funkhouser", "Zhang & Funkhouser", False, "global optimisation of the raw depth, predicted guidance, no removal"),
     Method("full_cleaned", "full: cleaned only", True, "the full pipeline's depth after removal, before completion"),
-    Method("full", "full pipeline", False, "removal (boundaries, normals, opening) + optimisation, predicted guidance"),
+    Method("full", "full pipeline", False,
+           "the shipped default: removal + optimisation, predicted guidance (step (b) is off for predicted "
+           "normals, CorrectionConfig.normals_step_on_predicted)"),
+    Method("with_normal_removal", "full + normal removal", False,
+           "full pipeline with removal step (b) on the predicted normals too (the thesis's three steps)"),
     Method("no_boundary_removal", "full − boundary removal", False, "full pipeline without removal step (a)"),
-    Method("no_normal_removal", "full − normal removal", False, "full pipeline without removal step (b)"),
     Method("no_opening", "full − opening", False, "full pipeline without removal step (c)"),
-    Method("boundary_removal_only", "full − normal removal − opening", False,
-           "full pipeline with removal step (a) alone"),
     Method("oracle_normals", "full, true normals", False,
-           "full pipeline with ground-truth normals and the predicted boundaries"),
+           "full pipeline with ground-truth normals (so with step (b)) and the predicted boundaries"),
     Method("oracle_no_removal", "oracle Z&F", False, "Zhang & Funkhouser with ground-truth normals and boundaries"),
-    Method("oracle", "oracle full", False, "full pipeline with ground-truth normals and boundaries"),
+    Method("oracle", "oracle full", False,
+           "full pipeline with ground-truth normals and boundaries (all three removal steps)"),
 )
 METHOD_KEYS = tuple(m.key for m in METHODS)
 BASELINES = ("raw", "telea", "nearest", "joint_bilateral", "zhang_funkhouser")
@@ -87,17 +91,17 @@ GuideFn = Callable[[np.ndarray, Intrinsics], Guidance]
 def pipeline_variants(base: CorrectionConfig) -> dict[str, tuple[CorrectionConfig, str]]:
     """method key -> (config, guidance) of every pipeline method; guidance "predicted" (the
     networks'), "true" (ground-truth normals and boundaries) or "true normals" (with the predicted
-    boundaries)."""
+    boundaries). With predicted normals the config that runs is ``config.for_predicted_normals()``,
+    as in :func:`specdepth.pipeline.correct_frame` (the shipped default turns step (b) off)."""
     cleanup = base.cleanup or CleanupConfig()
     full = replace(base, cleanup=cleanup)
     return {
         "zhang_funkhouser": (replace(base, cleanup=None), "predicted"),
         "full": (full, "predicted"),
-        "no_boundary_removal": (replace(base, cleanup=replace(cleanup, remove_boundaries=False)), "predicted"),
-        "no_normal_removal": (replace(base, cleanup=replace(cleanup, remove_normal_disagreement=False)), "predicted"),
-        "no_opening": (replace(base, cleanup=replace(cleanup, opening=False)), "predicted"),
-        "boundary_removal_only": (replace(base, cleanup=replace(cleanup, remove_normal_disagreement=False, opening=False)),
-                                  "predicted"),
+        "with_normal_removal": (replace(full, normals_step_on_predicted=True,
+                                        cleanup=replace(cleanup, remove_normal_disagreement=True)), "predicted"),
+        "no_boundary_removal": (replace(full, cleanup=replace(cleanup, remove_boundaries=False)), "predicted"),
+        "no_opening": (replace(full, cleanup=replace(cleanup, opening=False)), "predicted"),
         "oracle_normals": (full, "true normals"),
         "oracle_no_removal": (replace(base, cleanup=None), "true"),
         "oracle": (full, "true"),
@@ -187,6 +191,8 @@ class Evaluator:
                    "true normals": (frame.true_normals, guidance.boundaries)}
         for key, (config, source) in self.variants.items():
             normals, boundaries = sources[source]
+            if source == "predicted":
+                config = config.for_predicted_normals()
             result = correct_depth(frame.raw, normals, boundaries, frame.intrinsics, config)
             maps[key] = result.completed
             if key == "full":
