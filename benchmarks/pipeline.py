@@ -8,8 +8,8 @@ Inputs: frames of a generated dataset with simulated D435 raw depth (``specdepth
 bilinear, depth by nearest neighbour, intrinsics scaled); without --data, the analytic synthetic
 scene of each size. Each case is warmed up once (compiled kernels, the network's first call),
 then timed --repeats times; the table shows the median over frames of the median over repeats.
-Backends: "torch" (the shipped .safetensors, bf16 autocast) and "onnx" (exported to a temporary
-file with ``specdepth.nets.export``, run by ONNX Runtime). The network runs at the training
+Backends: "torch" (the shipped .safetensors, bf16 autocast) and "onnx" (the shipped .onnx, ONNX
+Runtime, the default of ``specdepth complete``). The network runs at the training
 camera's scale ("matched", the default of ``specdepth complete``).
 Targets (issue 6): total <= 0.15 s at 424x240, <= 0.6 s at 1280x720, on 2 CPU cores.
 Run it on a quiet machine: other processes on the 2 cores wreck the timings.
@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -63,21 +62,14 @@ def resized(frame, size):
     return color, depth, intrinsics.scaled(w, h)
 
 
-def predictor_for(backend: str, threads: int, tmp: Path):
+def predictor_for(backend: str, threads: int):
+    """The shipped joint network with PyTorch (its .safetensors, bf16) or ONNX Runtime (its .onnx)."""
+    from specdepth.nets.card import WEIGHTS_DIR
     from specdepth.pipeline import DEFAULT_WEIGHTS, GuidancePredictor
 
     if backend == "torch":
-        return GuidancePredictor(threads=threads)
-    from specdepth.nets.export import export_onnx
-
-    onnx = tmp / (DEFAULT_WEIGHTS.stem + ".onnx")
-    import shutil
-
-    weights = tmp / DEFAULT_WEIGHTS.name
-    shutil.copy(DEFAULT_WEIGHTS, weights)
-    shutil.copy(DEFAULT_WEIGHTS.with_suffix(".json"), weights.with_suffix(".json"))
-    export_onnx(weights, onnx)
-    return GuidancePredictor(onnx, threads=threads)
+        return GuidancePredictor(WEIGHTS_DIR / (DEFAULT_WEIGHTS.stem + ".safetensors"), threads=threads)
+    return GuidancePredictor(WEIGHTS_DIR / (DEFAULT_WEIGHTS.stem + ".onnx"), threads=threads)
 
 
 def time_case(predictor, frame, repeats: int) -> dict[str, float]:
@@ -106,14 +98,13 @@ def main() -> None:
     cv2.setNumThreads(args.threads)
     frames = load_frames(args.data, args.frames)
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for backend in args.backends.split(","):
-            predictor = predictor_for(backend, args.threads, Path(tmp))
-            for size in parse_sizes(args.sizes):
-                cases = [time_case(predictor, resized(f, size), args.repeats) for f in frames]
-                med = {k: statistics.median(c[k] for c in cases) for k in cases[0]}
-                net_size = predictor.predict(resized(frames[0], size)[0], resized(frames[0], size)[2]).network_size
-                rows.append((backend, size, net_size, med))
+    for backend in args.backends.split(","):
+        predictor = predictor_for(backend, args.threads)
+        for size in parse_sizes(args.sizes):
+            cases = [time_case(predictor, resized(f, size), args.repeats) for f in frames]
+            med = {k: statistics.median(c[k] for c in cases) for k in cases[0]}
+            net_size = predictor.predict(resized(frames[0], size)[0], resized(frames[0], size)[2]).network_size
+            rows.append((backend, size, net_size, med))
     print(f"\nPipeline latency, median over {len(frames)} frame(s) x {args.repeats} repeats, "
           f"{args.threads} threads (seconds)\n")
     print("| backend | size | network input | networks | removal | optimisation | total | target |")
