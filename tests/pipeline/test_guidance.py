@@ -1,0 +1,75 @@
+"""The networks' stage: the scale policy and the maps it hands to the depth stages."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from specdepth.camera import Intrinsics
+from specdepth.errors import InputError
+from specdepth.pipeline import GuidancePredictor, correct_frame
+from specdepth.pipeline.guidance import MAX_UPSCALE, MIN_SIDE_PX, network_scale, training_focal_px
+from specdepth.scene.presets import preset
+from specdepth.synthetic import make_tabletop_scene
+
+CARD = {"training": {"data": {"settings": {"camera": {"fx": 177.76683865055838}}}}}
+
+
+def test_matched_scale_brings_the_focal_length_to_the_training_one():
+    d435 = preset("d435_424x240")  # fx 307.5 px
+    factor = network_scale(d435, CARD)
+    assert factor * d435.fx == pytest.approx(177.7668, rel=1e-6)
+    assert round(424 * factor) == 245 and round(240 * factor) == 139
+    hd = preset("d435_1280x720")
+    assert network_scale(hd, CARD) * hd.fx == pytest.approx(177.7668, rel=1e-6)
+
+
+def test_matched_scale_is_clamped_and_other_policies():
+    tiny = Intrinsics(64, 48, 500.0, 500.0, 31.5, 23.5)  # would shrink to 23x17
+    assert network_scale(tiny, CARD) * 48 == pytest.approx(MIN_SIDE_PX)
+    wide = Intrinsics(640, 480, 20.0, 20.0, 319.5, 239.5)  # would enlarge 8.9x
+    assert network_scale(wide, CARD) == MAX_UPSCALE
+    assert network_scale(tiny, CARD, "full") == 1.0 and network_scale(tiny, CARD, 0.5) == 0.5
+    assert network_scale(tiny, {}, "matched") == 1.0 and training_focal_px({}) is None
+    with pytest.raises(InputError, match="network scale"):
+        network_scale(tiny, CARD, 9.0)
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    return GuidancePredictor()
+
+
+def test_shipped_card_records_the_training_camera(predictor):
+    assert training_focal_px(predictor.predictor.card) == pytest.approx(177.7668, rel=1e-4)
+    assert predictor.describe()["backend"] == "onnx"  # the shipped default needs no PyTorch
+
+
+def test_maps_come_back_at_the_depth_size(predictor):
+    scene = make_tabletop_scene(212, 120, 3)
+    guidance = predictor.predict(scene.color, scene.intrinsics)
+    assert guidance.normals.shape == (120, 212, 3) and guidance.boundaries.shape == (120, 212)
+    np.testing.assert_allclose(np.linalg.norm(guidance.normals, axis=2), 1.0, atol=1e-4)
+    assert 0.0 <= guidance.boundaries.min() and guidance.boundaries.max() <= 1.0
+    factor = network_scale(scene.intrinsics, predictor.predictor.card)
+    assert guidance.network_size == (round(212 * factor), round(120 * factor))
+    # Normals face the camera on most pixels (n . ray < 0): the frame convention survived the resizes.
+    rays = scene.intrinsics.rays()
+    assert np.mean((guidance.normals * rays).sum(axis=2) < 0) > 0.95
+
+
+def test_predicted_normals_skip_step_b_unless_asked(predictor):
+    from dataclasses import replace
+
+    from specdepth.pipeline import CorrectionConfig
+
+    scene = make_tabletop_scene(160, 96, 4)
+    default = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, predictor=predictor)
+    assert default.cleanup.counts["normal_angle"] == 0 and not default.config.cleanup.remove_normal_disagreement
+    assert set(default.timings) == {"networks", "removal", "optimisation", "total"}
+    thesis = correct_frame(scene.color, scene.raw_depth, scene.intrinsics,
+                           replace(CorrectionConfig(), normals_step_on_predicted=True), predictor=predictor)
+    assert thesis.cleanup.counts["normal_angle"] > 0
+    given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, normals=scene.normals,
+                          boundaries=scene.boundary)  # given normals: step (b) as configured, no network
+    assert given.networks is None and given.config.cleanup.remove_normal_disagreement
