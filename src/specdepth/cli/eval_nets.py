@@ -4,6 +4,10 @@ optionally, on ClearGrasp's real D435 frames (ground-truth normals).
 Normals: mean, median, % below 11.25/22.5/30 degrees, pooled over pixels and averaged per image.
 Boundaries: precision/recall/F1 at 2 px tolerance (threshold 0.5), ODS and OIS F. Definitions:
 :mod:`specdepth.eval.metrics`. ``.onnx`` weights run with ONNX Runtime (no PyTorch needed).
+
+``--task material``: the material network on datasets of ``specdepth generate --mode material``
+(``--data`` and each ``--extra-data``, e.g. held-out seeds and held-out shapes): MSE over the
+outputs and samples and MAE per parameter (thesis IV.3; :mod:`specdepth.material.metrics`).
 """
 
 from __future__ import annotations
@@ -20,6 +24,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Run the networks on every sample of --data at its stored size and report normal angle errors "
                     "(pooled and per image) and boundary P/R/F1 at 2 px and ODS F; with --cleargrasp also normal "
                     "errors on ClearGrasp's real D435 frames (all pixels and inside the object masks).")
+    p.add_argument("--task", choices=("maps", "material"), default="maps",
+                   help="maps: normal/boundary networks (default); material: the material network (MSE and MAE per "
+                        "parameter on --data and every --extra-data)")
+    p.add_argument("--extra-data", type=Path, action="append", default=[], metavar="DIR",
+                   help="material: a further dataset to score (e.g. held-out shapes); repeatable")
     p.add_argument("--weights", type=Path, action="append", required=True, metavar="W",
                    help="<name>.safetensors or <name>.onnx with its model card; give it twice for a normals and a "
                         "boundaries network")
@@ -59,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
     from specdepth.cli.console import console
     from specdepth.jsonfile import write_json
 
+    if args.task == "material":
+        return run_material(args)
     if args.data is None and args.cleargrasp is None:
         raise InputError("give --data DIR and/or --cleargrasp DIR to evaluate on")
     if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
@@ -143,3 +154,43 @@ def _print_cleargrasp(console, cg: dict) -> None:
     if "inside_mask" in cg:
         _normal_row(table, "objects, pooled", cg["inside_mask"]["pooled"])
     console.print(table)
+
+
+def run_material(args: argparse.Namespace) -> int:
+    """``eval-nets --task material``: MSE and MAE per parameter of each material network on each dataset."""
+    from rich.table import Table
+
+    from specdepth.cli.console import console
+    from specdepth.jsonfile import write_json
+    from specdepth.nets import require_torch
+
+    datasets = ([args.data] if args.data is not None else []) + list(args.extra_data)
+    if not datasets:
+        raise InputError("give --data DIR (and optionally --extra-data DIR ...) to evaluate on")
+    if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
+        raise InputError(f"{args.json}: {'is a folder' if args.json.is_dir() else 'its folder does not exist'}; "
+                         "give a JSON file path")
+    from specdepth.nets.material import find_material_samples
+
+    folders = {str(d): find_material_samples(d, args.max_samples) for d in datasets}  # checked before loading
+    require_torch("eval-nets --task material")
+    from specdepth.material.metrics import PARAMETERS
+    from specdepth.nets.material import MaterialPredictor
+    from specdepth.nets.material_train import evaluate_material
+
+    report: dict = {"task": "material", "results": []}
+    table = Table(title="material networks (MSE over outputs and samples; MAE per parameter)")
+    for col in ("weights", "data", "samples", "MSE", *(f"MAE {p}" for p in PARAMETERS)):
+        table.add_column(col, justify="right")
+    for weights in args.weights:
+        predictor = MaterialPredictor(weights, threads=args.threads, bf16=args.bf16)
+        for path, dirs in folders.items():
+            m = evaluate_material(predictor, dirs, bf16=args.bf16)
+            report["results"].append({"weights": str(weights), "model": predictor.name, "data": path, **m})
+            table.add_row(predictor.name, path, str(m["samples"]), f"{m['mse']:.4f}",
+                          *(f"{m['mae'][p]:.3f}" if p in m["mae"] else "—" for p in PARAMETERS))
+    console.print(table)
+    if args.json is not None:
+        write_json(args.json, report)
+        console.print(f"results: [bold]{args.json}[/bold]")
+    return 0

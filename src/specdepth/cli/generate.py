@@ -77,6 +77,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "two IR views under the dot projector and stereo-matches them (about 3x the render cost)")
     p.add_argument("--keep-ir", action="store_true",
                    help="with --sensor stereo: keep the IR pair as ir_left.png and ir_right.png")
+    p.add_argument("--no-metallic", action="store_true",
+                   help="material mode: metallic 0 for every object (the thesis's second material experiment, "
+                        "with --point-light-probability 1)")
+    p.add_argument("--point-light-probability", type=float, default=defaults.point_light_probability, metavar="P",
+                   help="material mode: probability of a point light near the camera (default "
+                        f"{defaults.point_light_probability:g}; thesis IV.3: 0 in the first experiment, 1 in the second)")
     p.add_argument("--settle-frames", type=int, default=defaults.settle_frames, metavar="F",
                    help=f"physics frames to let objects settle (depth mode; default {defaults.settle_frames})")
     p.add_argument("--workers", type=int, default=None, metavar="K",
@@ -119,11 +125,21 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
         raise InputError(f"--settle-frames must be at least 1, got {args.settle_frames}")
     textures = tuple(scan_asset_folder(args.textures, TEXTURE_SUFFIXES)) if args.textures else ()
     hdris = tuple(scan_asset_folder(args.hdris, HDRI_SUFFIXES)) if args.hdris else ()
+    p_light = getattr(args, "point_light_probability", None)
+    if p_light is not None and not 0.0 <= p_light <= 1.0:
+        raise InputError(f"--point-light-probability must be in [0, 1], got {p_light}")
+    material_only = getattr(args, "no_metallic", False) or (
+        p_light is not None and p_light != SamplingSettings().point_light_probability)
+    if material_only and getattr(args, "mode", "material") != "material":
+        raise InputError("--no-metallic and --point-light-probability are for --mode material")
     if args.keep_ir and args.sensor != "stereo":
         raise InputError("--keep-ir needs --sensor stereo (only the stereo level renders IR images)")
     return SamplingSettings(split=args.shapes, camera=_camera(args), texture_files=textures, hdri_files=hdris,
                             render_samples=args.samples, denoise=not args.no_denoise,
-                            settle_frames=args.settle_frames, sensor=args.sensor, keep_ir=args.keep_ir)
+                            settle_frames=args.settle_frames, sensor=args.sensor, keep_ir=args.keep_ir,
+                            material_metallic=not getattr(args, "no_metallic", False),
+                            point_light_probability=getattr(args, "point_light_probability",
+                                                            SamplingSettings().point_light_probability))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,10 +10,10 @@ import argparse
 import sys
 
 from specdepth import __version__
-from specdepth.cli import capture, complete, demo, eval_nets, evaluate, generate, sensor, show, train
+from specdepth.cli import capture, complete, demo, eval_nets, evaluate, generate, material, sensor, show, train
 from specdepth.errors import InputError
 
-COMMANDS = (complete, capture, demo, generate, sensor, show, train, eval_nets, evaluate)
+COMMANDS = (complete, capture, demo, generate, sensor, show, train, eval_nets, evaluate, material)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,5 +1,6 @@
-"""``specdepth train`` (the normal / boundary networks, thesis III.3) and ``specdepth
-export-onnx``. Both need the ``[train]`` extra (PyTorch); the code is in :mod:`specdepth.nets`."""
+"""``specdepth train`` (the normal / boundary networks, thesis III.3; the material network,
+thesis IV.3) and ``specdepth export-onnx``. Both need the ``[train]`` extra (PyTorch); the code
+is in :mod:`specdepth.nets` (:mod:`specdepth.nets.material_train` for the material network)."""
 
 from __future__ import annotations
 
@@ -13,25 +14,40 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     from specdepth.nets import ARCHS, ENCODERS, JOINT_DECODERS, TASKS
 
     p = sub.add_parser(
-        "train", help="train the normal and/or boundary network on generated samples (needs [train])",
+        "train", help="train the normal/boundary or the material network on generated samples (needs [train])",
         description="Train a U-Net/DeepLabV3 on sample folders of specdepth generate. RUN_DIR gets config.json (the "
                     "resolved settings), log.csv (per-epoch losses, validation metrics, timings), checkpoint.safetensors/"
                     ".json (every epoch; --resume continues from it) and <task>-<arch>-<encoder>.safetensors/.json "
-                    "(the best epoch's weights and model card). Under torchrun it trains data-parallel.")
-    p.add_argument("task", choices=TASKS, help="normals, boundaries, or joint (one encoder, both heads)")
+                    "(the best epoch's weights and model card). Under torchrun it trains data-parallel. "
+                    "'train material' trains the material regression network (thesis IV.3) on a dataset of "
+                    "specdepth generate --mode material: a timm encoder (--encoder, default resnet18; inception_v4 as "
+                    "the thesis) with a sigmoid head, input the masked crop (--inputs 3) or masked + full crop (6), "
+                    "outputs metallic, roughness, R, G, B (--outputs 5) or roughness, R, G, B (4); MSE loss, Adam, "
+                    "batch 8; weights material-<encoder>-<inputs>ch-<outputs>out.safetensors.")
+    p.add_argument("task", choices=(*TASKS, "material"),
+                   help="normals, boundaries, joint (one encoder, both heads), or material")
     p.add_argument("--data", type=Path, metavar="DIR", help="training dataset folder (specdepth generate output)")
     p.add_argument("--val", type=Path, metavar="DIR", help="validation dataset folder (per-epoch metrics; picks the best epoch)")
     p.add_argument("--arch", choices=ARCHS, default="unet", help="decoder architecture (default unet)")
     p.add_argument("--encoder", default="resnet18", metavar="E",
-                   help=f"smp encoder name, e.g. {', '.join(ENCODERS)} (default resnet18)")
+                   help=f"smp encoder name, e.g. {', '.join(ENCODERS)} (default resnet18); material: a timm model "
+                        "name, e.g. resnet18, resnet10t, mobilenetv3_large_100, inception_v4 (default resnet18)")
     p.add_argument("--joint-decoder", choices=JOINT_DECODERS, default="shared",
                    help="joint task: one decoder for both heads, or one each (default shared)")
-    p.add_argument("--resolution", default="256", metavar="R",
-                   help="training resolution: S (square) or WxH, multiples of 32 (U-Net) (default 256)")
-    p.add_argument("--epochs", type=int, default=10, metavar="N", help="epochs (default 10)")
+    p.add_argument("--resolution", default=None, metavar="R",
+                   help="training resolution: S (square) or WxH, multiples of 32 (U-Net) (default 256; material: "
+                        "the square input side S, default 128)")
+    p.add_argument("--epochs", type=int, default=None, metavar="N", help="epochs (default 10; material 20)")
+    p.add_argument("--inputs", type=int, choices=(3, 6), default=6,
+                   help="material: 3 = masked image, 6 = masked + full image (default 6)")
+    p.add_argument("--outputs", type=int, choices=(4, 5), default=5,
+                   help="material: 5 = metallic, roughness, R, G, B; 4 = roughness, R, G, B (data made with "
+                        "generate --no-metallic) (default 5)")
     p.add_argument("--batch", type=int, default=8, metavar="B", help="batch size per process (default 8)")
-    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4; x0.1 after 2 epochs "
-                                                          "without improvement)")
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 1e-4, material 1e-3; x0.1 "
+                                                          "after 2 (material 3) epochs without improvement)")
+    p.add_argument("--lr-patience", type=int, default=None, metavar="N",
+                   help="material: epochs without improvement before the learning rate is cut x0.1 (default 3)")
     p.add_argument("--workers", type=int, default=2, metavar="W", help="data-loading processes (default 2)")
     p.add_argument("--seed", type=int, default=0, help="seed of weights, order and augmentation (default 0)")
     p.add_argument("--bf16", action="store_true", help="bfloat16 autocast + channels_last (2-3x faster on CPUs with AMX)")
@@ -71,9 +87,16 @@ def run(args: argparse.Namespace) -> int:
 
     if args.data is None and not args.resume:
         raise InputError("--data DIR is required (the training dataset folder)")
+    if args.task == "material":
+        return run_material(args)
     require_torch("specdepth train")
     from specdepth.nets.train import train
 
+    args.resolution = "256" if args.resolution is None else args.resolution
+    args.epochs = 10 if args.epochs is None else args.epochs
+    args.lr = 1e-4 if args.lr is None else args.lr
+    if args.lr_patience is not None and args.lr_patience != 2:
+        raise InputError("--lr-patience is for train material (the map networks use 2)")
     config = TrainConfig(
         task=args.task, data=str(args.data) if args.data else "", output=str(args.output),
         val=str(args.val) if args.val else None, arch=args.arch, encoder=args.encoder, joint_decoder=args.joint_decoder,
@@ -95,6 +118,36 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_material(args: argparse.Namespace) -> int:
+    """``specdepth train material``: the material network (:mod:`specdepth.nets.material_train`)."""
+    from specdepth.nets import require_torch
+
+    require_torch("specdepth train material")
+    from specdepth.cli.console import console
+    from specdepth.nets.material_train import MaterialTrainConfig, train_material
+
+    size = 128
+    if args.resolution is not None:
+        from specdepth.nets.config import parse_resolution
+
+        w, h = parse_resolution(args.resolution)
+        if w != h:
+            raise InputError(f"--resolution {args.resolution}: the material network takes a square input; give S")
+        size = w
+    defaults = MaterialTrainConfig()
+    config = MaterialTrainConfig(
+        data=str(args.data) if args.data else "", output=str(args.output), val=str(args.val) if args.val else None,
+        encoder=args.encoder, inputs=args.inputs, outputs=args.outputs, size=size,
+        epochs=defaults.epochs if args.epochs is None else args.epochs, batch=args.batch,
+        lr=defaults.lr if args.lr is None else args.lr, seed=args.seed,
+        lr_patience=defaults.lr_patience if args.lr_patience is None else args.lr_patience, bf16=args.bf16, threads=args.threads,
+        max_samples=args.max_samples, name=args.name, progress=not args.no_progress)
+    result = train_material(config, resume=args.resume)
+    console.print(f"weights: [bold]{result['weights']}[/bold] (best epoch {result['best_epoch']}); "
+                  f"log: {Path(result['run_dir']) / 'log.csv'}")
+    return 0
+
+
 def _check_encoder(name: str) -> None:
     import segmentation_models_pytorch as smp
 
@@ -110,9 +163,12 @@ def run_export(args: argparse.Namespace) -> int:
 
     require_torch("specdepth export-onnx")
     from specdepth.cli.console import console, stage
+    from specdepth.nets.card import read_card
     from specdepth.nets.export import export_onnx
 
     out = args.output or args.weights.with_suffix(".onnx")
+    if read_card(args.weights)["model"].get("task") == "material":
+        from specdepth.nets.material import export_material_onnx as export_onnx  # noqa: F811
     with stage(f"exporting {args.weights.name} to ONNX"):
         entry = export_onnx(args.weights, out, args.opset)
     console.print(f"ONNX: [bold]{out}[/bold] (opset {entry['opset']}, max |ONNX - PyTorch| "

@@ -21,6 +21,9 @@ Modules, one job each:
 - ``card``: the weights format — ``<name>.safetensors`` + ``<name>.json`` model card with the
   file's SHA-256; shipped weights live in ``specdepth/nets/weights/``.
 - ``evaluate``: metrics of a predictor over a dataset (and ClearGrasp's real frames).
+- ``material``: the material regression network (thesis IV.3: timm encoder, sigmoid head, 3 or
+  6 input channels, 5 or 4 outputs), its loss, dataset and :class:`MaterialPredictor`;
+  ``material_train``: its training loop and evaluation (same checkpoints, cards and logs).
 
 Tensors are (B, C, H, W); images in numpy are (H, W, C) as everywhere in specdepth. Normals are
 the project's convention (OpenCV camera frame, towards the camera); boundary probability 1 =

@@ -33,6 +33,12 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 OUTPUT_DOCS = {
     "normals": "float32 (H, W, 3) unit vectors, OpenCV camera frame (x right, y down, z forward), towards the camera",
     "boundary": "float32 (H, W) probability of a depth boundary, 1 = boundary",
+    # the material network (specdepth.nets.material): one value per image, in [0, 1]
+    "metallic": "metallic in [0, 1]",
+    "roughness": "roughness in [0, 1]",
+    "r": "base colour red, linear RGB in [0, 1]",
+    "g": "base colour green, linear RGB in [0, 1]",
+    "b": "base colour blue, linear RGB in [0, 1]",
 }
 
 

@@ -134,7 +134,11 @@ def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_
 
 
 def model_spec(model: SpecNet) -> dict:
-    """What :func:`build_model` needs to rebuild ``model`` (stored in checkpoints and model cards)."""
+    """What :func:`build_model` needs to rebuild ``model`` (stored in checkpoints and model cards).
+    Other networks (the material network, :mod:`specdepth.nets.material`) describe themselves
+    with their own ``spec()``."""
+    if not isinstance(model, SpecNet) and hasattr(model, "spec"):
+        return model.spec()
     channels = model.decoder_channels
     return {"task": model.task, "arch": model.arch, "encoder": model.encoder_name, "joint_decoder": model.joint_decoder,
             "decoder_channels": list(channels) if isinstance(channels, tuple) else channels, "stride": model.stride,
@@ -143,6 +147,10 @@ def model_spec(model: SpecNet) -> dict:
 
 def model_from_spec(spec: dict) -> SpecNet:
     """Inverse of :func:`model_spec` (random weights)."""
+    if spec.get("task") == "material":
+        from specdepth.nets.material import material_from_spec
+
+        return material_from_spec(spec)
     channels = spec.get("decoder_channels")
     return build_model(spec["task"], spec["arch"], spec["encoder"], spec.get("joint_decoder", "shared"),
                        tuple(channels) if isinstance(channels, list) else channels)

@@ -95,10 +95,12 @@ def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
 
 
 class _Log:
-    """log.csv, rewritten whole (atomically) each epoch; rows after the resumed epoch dropped."""
+    """log.csv, rewritten whole (atomically) each epoch; rows after the resumed epoch dropped.
+    ``columns``: the CSV columns (default the map networks' :data:`LOG_COLUMNS`)."""
 
-    def __init__(self, path: Path, keep_until: int) -> None:
+    def __init__(self, path: Path, keep_until: int, columns: tuple[str, ...] = LOG_COLUMNS) -> None:
         self.path = path
+        self.columns = tuple(columns)
         self.rows: list[dict] = []
         if path.is_file() and keep_until > 0:
             with open(path, newline="") as f:
@@ -107,9 +109,9 @@ class _Log:
     def add(self, row: dict) -> None:
         from specdepth.io.atomic import atomic_write
 
-        self.rows.append({k: _fmt(row.get(k)) for k in LOG_COLUMNS})
+        self.rows.append({k: _fmt(row.get(k)) for k in self.columns})
         buf = io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=LOG_COLUMNS, lineterminator="\n")
+        writer = csv.DictWriter(buf, fieldnames=self.columns, lineterminator="\n")
         writer.writeheader()
         writer.writerows(self.rows)
         with atomic_write(self.path) as tmp:
