@@ -91,9 +91,23 @@ def test_bag_all_frames_and_warmup(tmp_path, bag):
     np.testing.assert_array_equal(a, b)  # same input frame, deterministic pipeline
 
 
-def test_capture_through_the_camera_pipeline_then_batch(tmp_path, bag, capfd):
+@pytest.fixture(scope="module")
+def long_bag(tmp_path_factory, scene, record_realsense) -> Path:
+    """60 frames (2 s at 30 fps) for the camera pipeline: its playback runs in real time and drops
+    frames a slow consumer misses (on a loaded machine only 1 of 10 frames arrived), as a live
+    camera would; a longer recording leaves room for the two the test asks for."""
+    k = scene.intrinsics
+    units = np.round(scene.raw_depth / 0.001).astype(np.uint16)
+    depth = [(1000.0 * i / 30, units) for i in range(60)]
+    color = [(1000.0 * i / 30, scene.color) for i in range(60)]
+    return record_realsense(tmp_path_factory.mktemp("long") / "long.bag", depth, color, depth_scale=0.001,
+                            camera=(k.width, k.height, k.fx, k.fy, k.cx, k.cy))
+
+
+def test_capture_through_the_camera_pipeline_then_batch(tmp_path, long_bag, capfd):
     frames = tmp_path / "captured"
-    assert main(["capture", "--from-bag", str(bag), "--frames", "2", "--warmup-frames", "0", "-o", str(frames)]) == 0
+    assert main(["capture", "--from-bag", str(long_bag), "--frames", "2", "--warmup-frames", "0",
+                 "-o", str(frames)]) == 0
     captured = read_report(frames / "capture.json")
     assert len(captured["frames"]) == 2
     first = frames / captured["frames"][0]["folder"]
