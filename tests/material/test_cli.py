@@ -97,6 +97,19 @@ def _bad_inputs(root: Path, sample: Path) -> dict:
     }
 
 
+def test_outputs_never_overwrite_inputs_or_ground_truth(material_run, sample, tmp_path, capsys):
+    import shutil
+
+    folder = tmp_path / "sample"
+    shutil.copytree(sample, folder)
+    truth = (folder / "material.json").read_text()
+    for argv, message in ((["--mask", folder / "mask.png"], "overwrite --mask"), ([], "not written by")):
+        rc, captured = _run(capsys, "material", "--image", folder / "color.png", *argv, "--weights",
+                            material_run["weights"], "--no-preview", "-o", folder)
+        assert rc == 2 and message in captured.err and len(captured.err.strip().splitlines()) == 1
+    assert (folder / "material.json").read_text() == truth
+
+
 def test_bad_inputs_are_one_line_exit_2(material_run, sample, tmp_path, capsys):
     for name, (argv, message) in _bad_inputs(tmp_path, sample).items():
         rc, captured = _run(capsys, "material", *argv, "--weights", material_run["weights"], "--no-preview",

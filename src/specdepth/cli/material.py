@@ -52,6 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=1, metavar="T",
                    help="network CPU threads (default 1: a 128x128 regression takes 24-36 ms on one core; two "
                         "threads took 800 ms on a 2-core machine busy with other jobs)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC plane fit and GrabCut (default 0)")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="OUTDIR", help="output folder (created)")
     p.set_defaults(run=run)
 
@@ -75,10 +76,36 @@ def _mask(args: argparse.Namespace, color):
                              "give depth aligned to the photo")
         if k.shape != depth.shape:
             raise InputError(f"{args.intrinsics}: is for {k.width}x{k.height} but the depth is {shape[1]}x{shape[0]}")
-        return check_mask(mask_from_depth(depth, k), shape, f"{args.depth} (mask from depth)"), "depth"
+        return check_mask(mask_from_depth(depth, k, seed=args.seed), shape, f"{args.depth} (mask from depth)"), "depth"
     if args.intrinsics is not None:
         raise InputError("--intrinsics is used with --depth; give --depth too (or drop --intrinsics)")
-    return check_mask(mask_grabcut(color), shape, f"{args.image} (GrabCut mask)"), "grabcut"
+    return check_mask(mask_grabcut(color, seed=args.seed), shape, f"{args.image} (GrabCut mask)"), "grabcut"
+
+
+OUTPUT_FILES = ("material.json", "material.gltf", "material.mtl", "mask.png", "preview.png")
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse outputs that would overwrite an input, or a material.json that specdepth material did not write
+    (a generated sample's ground truth)."""
+    inputs = {Path(p).resolve(): flag for flag, p in (("--image", args.image), ("--mask", args.mask),
+                                                      ("--depth", args.depth), ("--intrinsics", args.intrinsics),
+                                                      ("--weights", args.weights)) if p is not None}
+    for name in OUTPUT_FILES:
+        target = (args.output / name).resolve()
+        if target in inputs:
+            raise InputError(f"{args.output / name}: the output would overwrite {inputs[target]}; choose another -o")
+    existing = args.output / "material.json"
+    if existing.is_file():
+        import json
+
+        try:
+            ours = "model" in json.loads(existing.read_text())
+        except (OSError, ValueError):
+            ours = False
+        if not ours:
+            raise InputError(f"{existing}: exists and was not written by specdepth material (a dataset sample's "
+                             "ground truth?); choose another -o")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--preview-size must be >= 32 and --preview-samples >= 1")
     if args.threads is not None and args.threads < 1:
         raise InputError(f"--threads must be >= 1, got {args.threads}")
+    _check_outputs(args)
     if not args.no_preview:
         from specdepth.material.preview import require_blender
 
