@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -170,7 +171,7 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
     knows about the inputs and is completed here (config, removal, solver, timings, coverage).
     """
     message = f"correcting {depth.shape[1]}x{depth.shape[0]} depth ({config.solver} solver)"
-    with stage(message) if not quiet else _silent():
+    with stage(message) if not quiet else nullcontext():
         try:
             result = correct_frame(color, depth, intrinsics, config, predictor, normals, boundaries)
         except ValueError as err:
@@ -188,16 +189,8 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
         "solver": result.completion.report(),
         "timings": {**{k: round(v, 4) for k, v in result.timings.items()}, **report.get("timings", {})},
     }
-    with stage("writing outputs") if not quiet else _silent():  # the report is the last file written
+    with stage("writing outputs") if not quiet else nullcontext():  # the report is the last file written
         return write_frame_outputs(out_dir, color, depth, result, intrinsics, report, truth=truth)
-
-
-class _silent:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, depth_scale: float = 0.001,
@@ -211,7 +204,7 @@ def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, d
         raise InputError(f"--depth-scale must be positive, got {depth_scale}")
     prepare_output_dir(out_dir, files.paths(), OUTPUT_FILES)
     t0 = time.perf_counter()
-    with stage("reading inputs") if not quiet else _silent():
+    with stage("reading inputs") if not quiet else nullcontext():
         depth = read_depth(files.depth, depth_scale)
         color = read_color(files.color)
         check_same_size(depth.shape, files.depth, color.shape, files.color)

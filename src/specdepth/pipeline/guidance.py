@@ -66,16 +66,22 @@ def network_scale(intrinsics: Intrinsics, card: dict, scale: str | float = "matc
     if scale == "full":
         return 1.0
     if scale != "matched":
-        factor = float(scale)
-        if not 0.05 <= factor <= 4.0:
-            raise InputError(f"network scale must be 'matched', 'full' or a factor in [0.05, 4], got {scale}")
-        return factor
+        return check_scale(scale)
     train_fx = training_focal_px(card)
     if train_fx is None:
         return 1.0
     factor = train_fx / intrinsics.fx
     short_side = min(intrinsics.width, intrinsics.height)
     return float(min(max(factor, MIN_SIDE_PX / short_side), MAX_UPSCALE))
+
+
+def check_scale(scale: str | float) -> str | float:
+    """``scale`` itself when it is a valid network scale; InputError otherwise."""
+    if scale in ("matched", "full"):
+        return scale
+    if not 0.05 <= float(scale) <= 4.0:
+        raise InputError(f"network scale must be 'matched', 'full' or a factor in [0.05, 4], got {scale}")
+    return float(scale)
 
 
 def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -105,8 +111,7 @@ class GuidancePredictor:
         if missing:
             raise InputError(f"{self.weights}: the network has no {' or '.join(sorted(missing))} output; "
                              "the pipeline needs a joint normals + boundary network (or give the maps as files)")
-        self.scale = scale
-        network_scale(Intrinsics(width=100, height=100, fx=100, fy=100, cx=50, cy=50), {}, scale)  # validates
+        self.scale = check_scale(scale)
 
     @property
     def name(self) -> str:
