@@ -30,7 +30,6 @@ from torch.utils.data import DataLoader
 from specdepth.errors import InputError
 from specdepth.material.inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS
 from specdepth.material.metrics import PARAMETERS, material_metrics
-from specdepth.nets.checkpoint import exists as checkpoint_exists
 from specdepth.nets.checkpoint import load_checkpoint, save_checkpoint
 from specdepth.nets.material import (
     DEFAULT_MATERIAL_ENCODER,
@@ -41,7 +40,7 @@ from specdepth.nets.material import (
     material_loss,
     material_mean_std,
 )
-from specdepth.nets.train import _Log, _progress, seed_for
+from specdepth.nets.train import _Log, _progress, resumed_config, seed_for
 
 CONFIG_FORMAT = "specdepth.nets.material-config/1"
 CONFIG_FILE, LOG_FILE = "config.json", "log.csv"
@@ -143,22 +142,9 @@ def _versions() -> dict:
 
 
 def resolve_config(config: MaterialTrainConfig, resume: bool) -> MaterialTrainConfig:
-    run_dir = Path(config.output)
-    if not config.output:
-        raise InputError("no run folder given (-o RUN_DIR)")
-    if run_dir.exists() and not run_dir.is_dir():
-        raise InputError(f"{run_dir}: the run folder is a file; pass a folder with -o")
-    if resume:
-        if not checkpoint_exists(run_dir) or not (run_dir / CONFIG_FILE).is_file():
-            raise InputError(f"{run_dir}: no run to resume (config.json and checkpoint.json missing); drop --resume to start one")
-        saved = MaterialTrainConfig.load(run_dir / CONFIG_FILE)
-        for key in RESUMABLE:
-            setattr(saved, key, getattr(config, key))
-        saved.output = config.output
-        saved.check()
+    saved = resumed_config(config, resume, MaterialTrainConfig, RESUMABLE)
+    if saved is not None:
         return saved
-    if checkpoint_exists(run_dir):
-        raise InputError(f"{run_dir}: holds a run already (checkpoint.json); pass --resume to continue it or choose another -o")
     config.check()
     folders = find_material_samples(config.data, config.max_samples)
     config.train_samples = len(folders)

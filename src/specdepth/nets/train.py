@@ -59,10 +59,11 @@ def _versions() -> dict:
     return {"specdepth": __version__, "torch": torch.__version__, "segmentation_models_pytorch": smp.__version__}
 
 
-def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
-    """The config this run uses: on resume RUN_DIR/config.json with the :data:`RESUMABLE`
-    options of ``config``; else ``config`` checked, with its normalisation and sample counts
-    filled in. Raises InputError for a bad option, path or run folder."""
+def resumed_config(config, resume: bool, config_class, resumable: tuple[str, ...]):
+    """The run folder's rules, shared by every trainer: on ``resume`` the saved
+    RUN_DIR/config.json with the ``resumable`` options of ``config`` (checked); else None, after
+    making sure the folder holds no run yet. InputError for a missing -o, a file in its place,
+    nothing to resume or a run already there."""
     run_dir = Path(config.output)
     if not config.output:
         raise InputError("no run folder given (-o RUN_DIR)")
@@ -71,14 +72,24 @@ def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
     if resume:
         if not checkpoint_exists(run_dir) or not (run_dir / CONFIG_FILE).is_file():
             raise InputError(f"{run_dir}: no run to resume (config.json and checkpoint.json missing); drop --resume to start one")
-        saved = TrainConfig.load(run_dir / CONFIG_FILE)
-        for key in RESUMABLE:
+        saved = config_class.load(run_dir / CONFIG_FILE)
+        for key in resumable:
             setattr(saved, key, getattr(config, key))
         saved.output = config.output
         saved.check()
         return saved
     if checkpoint_exists(run_dir):
         raise InputError(f"{run_dir}: holds a run already (checkpoint.json); pass --resume to continue it or choose another -o")
+    return None
+
+
+def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
+    """The config this run uses: on resume RUN_DIR/config.json with the :data:`RESUMABLE`
+    options of ``config``; else ``config`` checked, with its normalisation and sample counts
+    filled in. Raises InputError for a bad option, path or run folder."""
+    saved = resumed_config(config, resume, TrainConfig, RESUMABLE)
+    if saved is not None:
+        return saved
     config.check()
     if config.stage2_epochs and not config.stage2_data:
         raise InputError("--stage2-epochs needs --stage2-data DIR")
