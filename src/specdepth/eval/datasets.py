@@ -123,15 +123,10 @@ def generator_sources(root: str | Path, dataset: str | None = None, limit: int |
     """The sample folders of a generator dataset with simulated raw depth, in index order
     (the first ``limit``). Raises InputError for a missing folder, no samples, or a sample that
     lacks one of :data:`GENERATOR_FILES`."""
-    from specdepth.scene.dataset import present_indices, sample_dir
+    from specdepth.scene.dataset import sample_folders
 
     root = Path(root)
-    _check_folder(root, "a dataset folder made by specdepth generate --sensor")
-    folders = [sample_dir(root, i) for i in present_indices(root)]
-    if limit is not None:
-        folders = folders[:limit]
-    if not folders:
-        raise InputError(f"{root}: no sample folders (000000, 000001, ...); make some with specdepth generate --sensor")
+    folders = sample_folders(root, limit, made_by="specdepth generate --sensor")
     for folder in folders:
         missing = [name for name in GENERATOR_FILES if not (folder / name).is_file()]
         if missing:

@@ -23,17 +23,9 @@ def find_samples(root: str | Path, task: str | None = "joint", limit: int | None
     (None: colour only).
 
     Raises InputError for a missing folder, no samples, or a sample that lacks a file."""
-    from specdepth.scene.dataset import present_indices, sample_dir
+    from specdepth.scene.dataset import sample_folders
 
-    root = Path(root)
-    if not root.is_dir():
-        raise InputError(f"{root}: {'not a folder' if root.exists() else 'folder not found'}; pass a dataset folder "
-                         "made by specdepth generate")
-    folders = [sample_dir(root, i) for i in present_indices(root)]
-    if limit is not None:
-        folders = folders[:limit]
-    if not folders:
-        raise InputError(f"{root}: no sample folders (000000, 000001, ...); make some with specdepth generate")
+    folders = sample_folders(root, limit)
     for folder in folders:
         missing = [name for name in NEEDS[task] if not (folder / name).is_file()]
         if missing:

@@ -82,6 +82,21 @@ def present_indices(out: str | Path, count: int | None = None) -> list[int]:
     return found if count is None else [i for i in found if i < count]
 
 
+def sample_folders(root: str | Path, limit: int | None = None, made_by: str = "specdepth generate") -> list[Path]:
+    """The sample folders of dataset ``root`` in index order (the first ``limit``); InputError
+    when ``root`` is not a folder or holds none. ``made_by`` is the command the messages suggest."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(f"{root}: {'not a folder' if root.exists() else 'folder not found'}; pass a dataset folder "
+                         f"made by {made_by}")
+    folders = [sample_dir(root, i) for i in present_indices(root)]
+    if limit is not None:
+        folders = folders[:limit]
+    if not folders:
+        raise InputError(f"{root}: no sample folders (000000, 000001, ...); make some with {made_by}")
+    return folders
+
+
 def missing_indices(out: str | Path, count: int) -> list[int]:
     """Indices in 0 .. count-1 whose ``OUT/<6-digit index>`` folder is absent, ascending."""
     present = set(present_indices(out, count))
