@@ -62,6 +62,17 @@ def test_joint_eval_reports_boundaries(trained_run, tiny_data, tmp_path):
     assert {"precision", "recall", "f1"} <= set(b["pooled"])
 
 
+def test_eval_examples_sheet(trained_run, tiny_data, tmp_path):
+    from specdepth.io import read_color
+
+    sheet = tmp_path / "examples.png"
+    assert main(["eval-nets", "--weights", trained_run["weights"], "--data", str(tiny_data["val"]),
+                 "--examples", str(sheet), "--examples-count", "3"]) == 0
+    image = read_color(sheet)
+    assert image.shape[1] > 1.5 * image.shape[0] > 0  # three rows of six panels: wider than tall
+    assert not list(tmp_path.glob("*.tmp*"))  # written under a temporary name, renamed
+
+
 @pytest.mark.parametrize("args,message", [
     (["train", "normals", "--data", "{tmp}/missing", "-o", "{tmp}/run"], "folder not found"),
     (["train", "normals", "--data", "{tmp}", "-o", "{tmp}/run"], "no sample folders"),
@@ -70,6 +81,8 @@ def test_joint_eval_reports_boundaries(trained_run, tiny_data, tmp_path):
     (["eval-nets", "--weights", "{tmp}/w.safetensors", "--data", "{tmp}"], "no sample folders"),
     (["eval-nets", "--weights", "{tmp}/w.safetensors", "--data", "{train}"], "file not found"),
     (["eval-nets", "--weights", "{tmp}/w.safetensors"], "--data DIR and/or --cleargrasp"),
+    (["eval-nets", "--weights", "{tmp}/w.safetensors", "--data", "{train}", "--examples", "{tmp}/no/x.png"],
+     "its folder does not exist"),
     (["export-onnx", "--weights", "{tmp}/w.txt"], "file not found"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message, tiny_data, tmp_path, capsys):

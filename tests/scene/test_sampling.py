@@ -75,6 +75,26 @@ def test_material_mode_values_and_options():
         assert d["objects"][0]["material"]["metallic"] == 0.0 and len(d["lights"]) == 1
 
 
+def test_material_mode_exposure_stays_in_the_environments_range():
+    # Version 4 drew the point light's power whatever its distance (0.6-240 W/m^2 at the
+    # object) and clipped close objects; now the irradiance at the object is bounded.
+    point = SamplingSettings(material_metallic=False, point_light_probability=1.0)
+    irradiance, sky = [], []
+    for i in range(200):
+        d = sample_material_scene(3, i, point)
+        (light,) = d["lights"]
+        r = np.linalg.norm(np.subtract(light["position"], d["objects"][0]["position"]))
+        irradiance.append(light["power_w"] / (4 * np.pi * r**2))
+        if d["environment"]["kind"] == "sky":
+            sky.append(d["environment"]["strength"])
+    assert 0.3 - 1e-4 <= min(irradiance) and max(irradiance) <= 1.5 + 1e-4
+    assert np.ptp(irradiance) > 0.8  # drawn across the range, not a constant
+    assert sky and max(sky) <= 0.06 < 0.1  # darker than the tabletop scenes' sky
+    table_sky = [d["environment"]["strength"] for d in (sample_tabletop(3, i) for i in range(60))
+                 if d["environment"]["kind"] == "sky"]
+    assert table_sky and min(table_sky) >= 0.1
+
+
 def test_user_files_are_chosen_by_path():
     tex, hdri = ("/data/tex/a.png", "/data/tex/b.jpg"), ("/data/hdri/room.hdr",)
     s = SamplingSettings(texture_files=tex, hdri_files=hdri, hdri_probability=1.0)

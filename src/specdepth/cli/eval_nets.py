@@ -45,6 +45,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-samples", type=int, default=None, metavar="N", help="only the first N samples of --data")
     p.add_argument("--per-image", action="store_true", help="also write per-image rows into the JSON")
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write all results to this JSON file")
+    p.add_argument("--examples", type=Path, default=None, metavar="PNG",
+                   help="maps: also write a sheet of example predictions of --data (colour | true normals | predicted | "
+                        "angle error | true boundaries | predicted probability)")
+    p.add_argument("--examples-count", type=int, default=6, metavar="N",
+                   help="samples on the --examples sheet, spread evenly over the dataset (default 6)")
     p.set_defaults(run=run)
 
 
@@ -72,9 +77,10 @@ def run(args: argparse.Namespace) -> int:
         return run_material(args)
     if args.data is None and args.cleargrasp is None:
         raise InputError("give --data DIR and/or --cleargrasp DIR to evaluate on")
-    if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
-        raise InputError(f"{args.json}: {'is a folder' if args.json.is_dir() else 'its folder does not exist'}; "
-                         "give a JSON file path")
+    _check_output_file(args.json, "a JSON file path")
+    _check_output_file(args.examples, "a PNG file path")
+    if args.examples is not None and (args.data is None or args.examples_count < 1):
+        raise InputError("--examples needs --data DIR and --examples-count >= 1")
     size = None
     if args.cleargrasp is not None and args.cleargrasp_size != "native":
         from specdepth.nets.config import parse_resolution
@@ -101,6 +107,9 @@ def run(args: argparse.Namespace) -> int:
                                        progress=lambda i: progress.update(bar, completed=i))
         report["data"] = {"path": str(args.data), "samples": len(folders), **metrics.result(per_image=args.per_image)}
         _print_dataset(console, report["data"])
+        if args.examples is not None:
+            _write_examples(args.examples, predictor, folders, task, args.examples_count)
+            console.print(f"examples: [bold]{args.examples}[/bold]")
     if args.cleargrasp is not None:
         if "normals" not in outputs:
             raise InputError("--cleargrasp scores normals; give a normals or joint network")
@@ -112,6 +121,28 @@ def run(args: argparse.Namespace) -> int:
         write_json(args.json, report)
         console.print(f"results: [bold]{args.json}[/bold]")
     return 0
+
+
+def _check_output_file(path: Path | None, what: str) -> None:
+    if path is not None and (path.is_dir() or not path.parent.is_dir()):
+        raise InputError(f"{path}: {'is a folder' if path.is_dir() else 'its folder does not exist'}; give {what}")
+
+
+def _write_examples(path: Path, predictor, folders: list[Path], task: str, count: int) -> None:
+    """The example sheet of ``count`` samples spread evenly over ``folders``."""
+    import numpy as np
+
+    from specdepth.nets.samples import read_item
+    from specdepth.viz.network_examples import ExampleRow, network_examples_figure
+
+    picks = sorted({int(i) for i in np.linspace(0, len(folders) - 1, min(count, len(folders)))})
+    rows = []
+    for i in picks:
+        item = read_item(folders[i], task)
+        normals, boundary = predictor.predict(item["color"])
+        rows.append(ExampleRow(folders[i].name, item["color"], item.get("normals"), normals, item.get("boundary"),
+                               boundary))
+    network_examples_figure(path, rows, title=f"{folders[0].parent.name}: example predictions")
 
 
 def _normal_row(table, label: str, m: dict) -> None:
@@ -167,9 +198,7 @@ def run_material(args: argparse.Namespace) -> int:
     datasets = ([args.data] if args.data is not None else []) + list(args.extra_data)
     if not datasets:
         raise InputError("give --data DIR (and optionally --extra-data DIR ...) to evaluate on")
-    if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
-        raise InputError(f"{args.json}: {'is a folder' if args.json.is_dir() else 'its folder does not exist'}; "
-                         "give a JSON file path")
+    _check_output_file(args.json, "a JSON file path")
     from specdepth.nets.material import find_material_samples
 
     folders = {str(d): find_material_samples(d, args.max_samples) for d in datasets}  # checked before loading

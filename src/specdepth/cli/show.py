@@ -44,14 +44,14 @@ def _mask_rgb(ids: np.ndarray) -> np.ndarray:
 def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]:
     """(the RGB uint8 panels of COLUMNS, plus the raw depth's with ``raw``, depth-range label)
     of one sample folder."""
-    from specdepth.io import read_depth
+    from specdepth.io import normals_to_rgb, read_depth
     from specdepth.scene.sample import read_sample
     from specdepth.viz import colorize_depth, depth_range
 
     s = read_sample(folder)
     near, far = depth_range(s["depth"])
     panels = [s["color"], colorize_depth(s["depth"], near, far),
-              np.clip((s["normals"] + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8),
+              normals_to_rgb(s["normals"]),
               np.repeat(s["boundary"][..., None], 3, axis=2),
               _mask_rgb(s["mask"])]
     if raw:
@@ -62,12 +62,7 @@ def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]
 
 
 def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from specdepth.io.atomic import atomic_write
+    from specdepth.viz.figures import plt, save_figure
 
     raw = any((sample_dir(dataset, i) / "raw_depth.png").exists() for i in indices)
     columns = COLUMNS + (("D435 raw",) if raw else ())
@@ -86,9 +81,7 @@ def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
             ax.set_title(f"{name} ({depth_label})" if name == "depth" else name, fontsize=7)
             if c == 0:
                 ax.set_ylabel(f"{index:06d}", fontsize=8)
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -13,8 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from specdepth.eval.datasets import EvalFrame  # noqa: E402
-from specdepth.io.atomic import atomic_write  # noqa: E402
-from specdepth.viz.figures import comparison_figure  # noqa: E402
+from specdepth.viz.figures import comparison_figure, save_figure, side_colorbar  # noqa: E402
 
 COMPARISON_PANELS = (("raw", "raw"), ("full_cleaned", "cleaned"), ("zhang_funkhouser", "Zhang & Funkhouser"),
                      ("full", "full pipeline"))
@@ -52,10 +51,6 @@ def error_png(path: str | Path, frame: EvalFrame, maps: dict[str, np.ndarray], o
         ax.set_title(label + (f"\nobject RMSE {1000 * rmse:.1f} mm" if rmse is not None and rmse == rmse else ""),
                      fontsize=8)
         ax.set_axis_off()
-    cax = fig.add_axes([0.915, 0.1, 0.012, 0.7])
-    fig.colorbar(image, cax=cax).set_label("|error| [mm]", fontsize=8)
-    cax.tick_params(labelsize=7)
+    side_colorbar(fig, image, "|error| [mm]", [0.915, 0.1, 0.012, 0.7])
     fig.suptitle(f"{frame.dataset} {frame.name}: absolute depth error (objects outlined)", fontsize=9, y=0.995)
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)

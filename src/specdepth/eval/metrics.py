@@ -83,16 +83,16 @@ def depth_metrics(
     return out
 
 
-def normal_angle_errors(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """Angles in degrees between predicted and true normals, 1-D over the evaluated pixels.
+def normal_angle_map(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Angles in degrees between predicted and true normals, per pixel.
 
     Args:
-        pred, truth: (..., 3) normals (e.g. (H, W, 3)); each is normalised first, and pixels
-            where either is zero or non-finite are skipped.
+        pred, truth: (..., 3) normals (e.g. (H, W, 3)); each is normalised first.
         mask: optional bool (...): evaluate only inside it.
 
     Returns:
-        float64 (N,) degrees, arccos of the clamped dot product, in row-major pixel order.
+        float64 (...) degrees, arccos of the clamped dot product; NaN outside ``mask`` and where
+        either normal is zero or non-finite.
     """
     pred = np.asarray(pred, dtype=np.float64)
     truth = np.asarray(truth, dtype=np.float64)
@@ -104,7 +104,16 @@ def normal_angle_errors(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray | 
     valid &= np.isfinite(len_p) & np.isfinite(len_t)
     # Normalised in float64: arccos turns a float32 |n| = 1 - 1e-7 into a 0.03 degree error.
     dot = np.sum(pred[valid] * truth[valid], axis=-1) / (len_p[valid] * len_t[valid])
-    return np.degrees(np.arccos(np.clip(dot, -1.0, 1.0)))
+    angles = np.full(pred.shape[:-1], np.nan)
+    angles[valid] = np.degrees(np.arccos(np.clip(dot, -1.0, 1.0)))
+    return angles
+
+
+def normal_angle_errors(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Angles in degrees between predicted and true normals, 1-D over the evaluated pixels
+    (those of :func:`normal_angle_map` that are not NaN, in row-major pixel order)."""
+    angles = normal_angle_map(pred, truth, mask)
+    return angles[~np.isnan(angles)]
 
 
 def normal_metrics(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray | None = None) -> dict[str, float]:

@@ -14,7 +14,7 @@ from specdepth.io.color import read_color, write_color
 from specdepth.io.depth import read_depth, write_depth, write_depth_exr, write_depth_npy, write_depth_png
 from specdepth.io.exr import read_exr, write_exr
 from specdepth.io.frame import RGBDFrame
-from specdepth.io.normals import read_normals, write_normals_exr, write_normals_npy, write_normals_png
+from specdepth.io.normals import normals_to_rgb, read_normals, write_normals_exr, write_normals_npy, write_normals_png
 from specdepth.io.ply import read_point_cloud_ply, write_point_cloud_ply
 from specdepth.io.realsense import bag_info, frames_from_pipeline, read_bag
 
@@ -28,6 +28,7 @@ __all__ = [
     "read_color",
     "read_depth",
     "read_exr",
+    "normals_to_rgb",
     "read_normals",
     "read_point_cloud_ply",
     "write_boundaries_png",

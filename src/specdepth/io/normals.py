@@ -113,11 +113,17 @@ def write_normals_npy(path: str | Path, normals: np.ndarray) -> None:
         np.save(f, n)
 
 
-def write_normals_png(path: str | Path, normals: np.ndarray) -> None:
-    """Write normals for viewing: uint8 RGB round((n + 1) / 2 * 255), zero vectors black. Atomic."""
-    n = _checked(normals)
+def normals_to_rgb(normals: np.ndarray) -> np.ndarray:
+    """The picture of normals: float (H, W, 3) -> uint8 RGB round((n + 1) / 2 * 255), zero vectors black."""
+    n = np.asarray(normals, dtype=np.float32)
     rgb = np.round((np.clip(n, -1.0, 1.0) + 1.0) * 127.5).astype(np.uint8)
     rgb[~n.any(axis=2)] = 0
+    return rgb
+
+
+def write_normals_png(path: str | Path, normals: np.ndarray) -> None:
+    """Write normals for viewing (:func:`normals_to_rgb`). Atomic."""
+    rgb = normals_to_rgb(_checked(normals))
     with atomic_write(path) as tmp:
         if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[:, :, ::-1])):
             raise ValueError(f"{path}: OpenCV could not write the PNG")

@@ -20,7 +20,7 @@ from specdepth.scene.description import FORMAT, validate_description
 from specdepth.scene.presets import fov_deg
 from specdepth.scene.settings import SamplingSettings
 
-GENERATOR_VERSION = "specdepth.scene.sampling/4"
+GENERATOR_VERSION = "specdepth.scene.sampling/5"
 
 # Physics of the settle (recorded in each description's ``physics``; the Blender layer's
 # build.settle runs them). Bullet has no rolling resistance: with the description's damping
@@ -43,6 +43,17 @@ REST_TOLERANCE_M = 0.0005
 TABLE_TOP_Z = 0.0
 _DIGITS = 6  # micrometres / 1e-6: compact JSON, far below any render's precision
 
+# Sky strength (background multiplier). Tabletop scenes keep the first range. Material scenes
+# are framed tightly on one object, so the sun-lit sky clipped it (version 4: 42 % of the
+# point-light experiment's objects were more than half pure white); their darker sky keeps the
+# object's radiance in the Standard view's range and leaves the point light the main light.
+SKY_STRENGTH = (0.1, 0.6)
+MATERIAL_SKY_STRENGTH = (0.015, 0.06)
+# Material mode's point light near the camera: its power follows from the irradiance E it gives
+# at the object (E = P / (4 pi d^2), W/m^2). Version 4 drew 2-30 W whatever the distance d, which
+# spanned 0.6-240 W/m^2 at 5-30 cm and clipped most close objects.
+POINT_LIGHT_IRRADIANCE_W_M2 = (0.3, 1.5)
+
 # Object finishes and their odds (ranges in sample_object_material). "mirror" objects are what
 # breaks the depth camera (low roughness, high metallic); "rough" ones are its easy case.
 _FINISHES = {
@@ -59,14 +70,14 @@ def _check_ids(seed: int, index: int) -> None:
             raise InputError(f"{name} must be a non-negative integer, got {v!r}")
 
 
-def _begin(seed: int, index: int, settings: SamplingSettings):
+def _begin(seed: int, index: int, settings: SamplingSettings, sky_strength=SKY_STRENGTH):
     """What every sample draws first, in this order (the order is part of the format):
     (rng, object distance range m, half the narrower FOV in radians, table, environment)."""
     _check_ids(seed, index)
     rng = np.random.default_rng([int(seed), int(index)])
     half_fov = math.radians(min(fov_deg(settings.intrinsics()))) / 2
     table = sample_table(rng, settings)
-    environment = sample_environment(rng, settings)
+    environment = sample_environment(rng, settings, sky_strength)
     return rng, settings.object_distance_m, half_fov, table, environment
 
 
@@ -166,10 +177,11 @@ def sample_table(rng: np.random.Generator, settings: SamplingSettings) -> dict:
     return {"size_m": [sx, sy], "z": TABLE_TOP_Z, "rotation_deg": _u(rng, (0.0, 360.0)), "material": material}
 
 
-def sample_environment(rng: np.random.Generator, settings: SamplingSettings) -> dict:
+def sample_environment(rng: np.random.Generator, settings: SamplingSettings,
+                       sky_strength: tuple[float, float] = SKY_STRENGTH) -> dict:
     """World lighting: ``kind``, ``rotation_deg`` (world background about z), ``strength``
-    (background multiplier) and kind-specific ``params``. Light positions in params are final
-    world positions (metres), already rotated."""
+    (background multiplier; ``sky_strength`` is the range for the sky kind) and kind-specific
+    ``params``. Light positions in params are final world positions (metres), already rotated."""
     if settings.hdri_files and rng.random() < settings.hdri_probability:
         kind = "hdri"
     else:
@@ -179,7 +191,7 @@ def sample_environment(rng: np.random.Generator, settings: SamplingSettings) -> 
         return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.5, 1.5)),
                 "params": {"path": _pick(rng, settings.hdri_files)}}
     if kind == "sky":
-        return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.1, 0.6)),
+        return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, sky_strength),
                 "params": {name: _u(rng, spec) for name, spec in catalog.SKY_PARAMS.items()}}
     lights = []
     n = int(rng.integers(2, 5)) if kind == "studio" else int(rng.integers(1, 6))
@@ -314,7 +326,7 @@ def sample_material_scene(seed: int, index: int, settings: SamplingSettings = Sa
     linear-RGB base colour, metallic (0 when ``settings.material_metallic`` is False) and
     roughness, plain texture; camera aimed at the object; optionally a point light near the
     camera (the thesis's second experiment, so specular highlights are visible)."""
-    rng, (lo, hi), half_fov, table, environment = _begin(seed, index, settings)
+    rng, (lo, hi), half_fov, table, environment = _begin(seed, index, settings, MATERIAL_SKY_STRENGTH)
     obj = sample_shape(rng, settings)
     size = max(obj["dimensions"])
     obj["material"] = {
@@ -339,8 +351,10 @@ def sample_material_scene(seed: int, index: int, settings: SamplingSettings = Sa
         offset *= _u(rng, (0.05, 0.3)) / np.linalg.norm(offset)
         pos = cam + offset
         pos[2] = max(pos[2], TABLE_TOP_Z + 0.05)  # never under the table
+        to_object_m = float(np.linalg.norm(pos - np.asarray(centre)))
+        power_w = _u(rng, POINT_LIGHT_IRRADIANCE_W_M2) * 4 * math.pi * to_object_m ** 2
         lights.append({"type": "point", "position": [float(x) for x in pos],
-                       "power_w": _u(rng, (2.0, 30.0)), "radius_m": _u(rng, (0.005, 0.05)), "color": _tint(rng)})
+                       "power_w": power_w, "radius_m": _u(rng, (0.005, 0.05)), "color": _tint(rng)})
     return _finish(_header(seed, index, "material", settings) | {
         "camera": _camera(settings, cam, centre), "table": table, "environment": environment,
         "objects": [obj], "lights": lights, "physics": None, "render": _render(settings)})

@@ -42,12 +42,22 @@ def comparison_figure(path: str | Path, color: np.ndarray | None, depths: list[t
         image = ax.imshow(masked, cmap=cm, vmin=near, vmax=far, interpolation="nearest")
         ax.set_title(f"{label} ({100.0 * np.mean(data > 0):.0f}% valid)", fontsize=9)
     if image is not None:
-        cax = fig.add_axes([0.935, 0.1, 0.012, 0.72])
-        fig.colorbar(image, cax=cax).set_label("depth [m]", fontsize=8)
-        cax.tick_params(labelsize=7)
+        side_colorbar(fig, image, "depth [m]", [0.935, 0.1, 0.012, 0.72])
     if title:
         fig.suptitle(title, fontsize=10)
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
     return near, far
+
+
+def side_colorbar(fig, image, label: str, rect: list[float]) -> None:
+    """A colour bar for ``image`` in a new axes at ``rect`` ([left, bottom, width, height], figure fractions)."""
+    cax = fig.add_axes(rect)
+    fig.colorbar(image, cax=cax).set_label(label, fontsize=8)
+    cax.tick_params(labelsize=7)
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> None:
+    """Save ``fig`` as a PNG under a temporary name, rename it to ``path`` and close it."""
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
