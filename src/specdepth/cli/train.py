@@ -87,9 +87,16 @@ def run(args: argparse.Namespace) -> int:
 
     if args.data is None and not args.resume:
         raise InputError("--data DIR is required (the training dataset folder)")
+    require_torch("specdepth train" + (" material" if args.task == "material" else ""))
+    if args.bf16:
+        from specdepth.cli.console import console
+        from specdepth.nets.cpu import bf16_warning
+
+        warning = bf16_warning(args.device)
+        if warning:
+            console.print(f"[yellow]warning:[/yellow] {warning}")
     if args.task == "material":
         return run_material(args)
-    require_torch("specdepth train")
     from specdepth.nets.train import train
 
     args.resolution = "256" if args.resolution is None else args.resolution
@@ -120,9 +127,6 @@ def run(args: argparse.Namespace) -> int:
 
 def run_material(args: argparse.Namespace) -> int:
     """``specdepth train material``: the material network (:mod:`specdepth.nets.material_train`)."""
-    from specdepth.nets import require_torch
-
-    require_torch("specdepth train material")
     from specdepth.cli.console import console
     from specdepth.nets.material_train import MaterialTrainConfig, train_material
 
