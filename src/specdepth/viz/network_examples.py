@@ -40,10 +40,10 @@ def network_examples_figure(path: str | Path, rows: list[ExampleRow], title: str
                "predicted boundary p"]
     h, w = rows[0].color.shape[:2]
     fig_w = panel_width_in * len(columns) + 0.8
-    fig_h = (panel_width_in * h / w + 0.3) * len(rows) + (0.7 if title else 0.2)
+    fig_h = (panel_width_in * h / w + 0.3) * len(rows) + (0.9 if title else 0.2)
     fig, axes = plt.subplots(len(rows), len(columns), figsize=(fig_w, fig_h), squeeze=False,
                              gridspec_kw={"left": 0.01, "right": 0.91, "bottom": 0.01,
-                                          "top": 1 - (0.6 if title else 0.2) / fig_h, "wspace": 0.03, "hspace": 0.18})
+                                          "top": 1 - (0.8 if title else 0.2) / fig_h, "wspace": 0.03, "hspace": 0.18})
     means, error_image, prob_image = [], None, None
     for r, row in enumerate(rows):
         angles = (normal_angle_map(row.pred_normals, row.true_normals)
