@@ -21,6 +21,7 @@ Modules, one job each:
 - ``card``: the weights format — ``<name>.safetensors`` + ``<name>.json`` model card with the
   file's SHA-256; shipped weights live in ``specdepth/nets/weights/``.
 - ``evaluate``: metrics of a predictor over a dataset (and ClearGrasp's real frames).
+- ``cpu``: whether the CPU runs bfloat16 natively (``--bf16`` is slower where it is emulated).
 - ``material``: the material regression network (thesis IV.3: timm encoder, sigmoid head, 3 or
   6 input channels, 5 or 4 outputs), its loss, dataset and :class:`MaterialPredictor`;
   ``material_train``: its training loop and evaluation (same checkpoints, cards and logs).
