@@ -69,7 +69,8 @@ def network_examples_figure(path: str | Path, rows: list[ExampleRow], title: str
                 error_image = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=ERROR_RANGE_DEG[0],
                                         vmax=ERROR_RANGE_DEG[1], interpolation="nearest")
             elif c >= 4:
-                prob_image = ax.imshow(np.asarray(data, dtype=np.float32), cmap="gray", vmin=0.0, vmax=1.0, interpolation="nearest")
+                prob_image = ax.imshow(np.asarray(data, dtype=np.float32), cmap="gray", vmin=0.0, vmax=1.0,
+                                       interpolation="nearest")
             else:
                 ax.imshow(data, interpolation="nearest")
     if error_image is not None:
