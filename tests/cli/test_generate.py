@@ -11,7 +11,7 @@ import pytest
 
 from specdepth.cli.main import main
 from specdepth.scene.dataset import DATASET_FILE
-from specdepth.scene.sample import SAMPLE_FILES
+from specdepth.scene.sample import BEHIND_FILE, CLASS_FILE, SAMPLE_FILES
 
 pytest.importorskip("bpy")
 
@@ -19,11 +19,11 @@ from specdepth.io import read_normals  # noqa: E402
 from specdepth.scene.blender.render import NORMAL_STEP  # noqa: E402
 
 ARGS = ["--count", "3", "--seed", "5", "--resolution", "32x32", "--samples", "2", "--settle-frames", "5",
-        "--no-denoise"]
+        "--no-denoise", "--transparent-fraction", "0.5"]
 # Cycles' colour and normal passes vary by ~1 ulp between identical renders: colour is
 # quantised to 8 bits and normals to NORMAL_STEP, so they come out identical, except that a
 # value right at a rounding edge can land one step apart: normals are compared to one step.
-EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr")
+EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr") + (CLASS_FILE,)
 
 
 def _generate(out, *extra):
@@ -40,7 +40,8 @@ def _one_error_line(err: str) -> str:
 def _assert_same_samples(a, b, exact=EXACT):
     for i in range(3):
         name = f"{i:06d}"
-        for f in exact:
+        assert (a / name / BEHIND_FILE).exists() == (b / name / BEHIND_FILE).exists()
+        for f in exact + ((BEHIND_FILE,) if (a / name / BEHIND_FILE).exists() else ()):
             assert (a / name / f).read_bytes() == (b / name / f).read_bytes(), f"{name}/{f} differs"
         na, nb = read_normals(a / name / "normals.exr"), read_normals(b / name / "normals.exr")
         np.testing.assert_allclose(na, nb, rtol=0, atol=1.01 * NORMAL_STEP)
@@ -52,6 +53,8 @@ def first(tmp_path_factory):
     """One worker, three samples; a pristine copy is kept for comparisons."""
     out = tmp_path_factory.mktemp("gen") / "ds"
     assert _generate(out) == 0
+    # the new materials are part of what must resume and repeat byte for byte
+    assert any((out / f"{i:06d}" / BEHIND_FILE).exists() for i in range(3))
     keep = out.parent / "first"
     shutil.copytree(out, keep)
     return out, keep
@@ -114,7 +117,8 @@ def test_other_settings_refused_unless_force(first, tmp_path, capfd):
     assert (out / "000000" / "color.png").read_bytes() == (keep / "000000" / "color.png").read_bytes()
 
 
-@pytest.mark.parametrize("case", ["count0", "file", "ray", "no_textures", "empty_hdris", "not_a_dataset", "both_cameras"])
+@pytest.mark.parametrize("case", ["count0", "file", "ray", "no_textures", "empty_hdris", "not_a_dataset", "both_cameras",
+                                  "transparent_above_1", "transparent_negative"])
 def test_bad_input_is_one_line_exit_2(tmp_path, capfd, case):
     out = tmp_path / "ds"
     args = ["generate", str(out), *ARGS]
@@ -134,8 +138,12 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capfd, case):
         (out / "notes.txt").write_text("mine")
     elif case == "both_cameras":
         args += ["--camera", "square256"]
+    elif case.startswith("transparent"):
+        args += ["--transparent-fraction", "1.5" if case == "transparent_above_1" else "-0.1"]
     assert main(args) == 2
-    _one_error_line(capfd.readouterr().err)
+    line = _one_error_line(capfd.readouterr().err)
+    if case.startswith("transparent"):
+        assert "--transparent-fraction" in line and "[0, 1]" in line
     if case == "file":
         assert out.read_text() == "x"
     elif case == "not_a_dataset":

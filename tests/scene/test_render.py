@@ -14,7 +14,8 @@ from specdepth.camera import Intrinsics  # noqa: E402
 from specdepth.geometry.normals import normals_from_depth  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
-from specdepth.scene.sample import SAMPLE_FILES, read_sample  # noqa: E402
+from specdepth.scene.material_class import TRANSPARENT, material_class  # noqa: E402
+from specdepth.scene.sample import BEHIND_FILE, CLASS_FILE, SAMPLE_FILES, read_sample  # noqa: E402
 from specdepth.scene.blender import build_scene, render_sample  # noqa: E402
 from specdepth.scene.blender.build import make_shape_object, reset_blender  # noqa: E402
 from specdepth.scene.description import project  # noqa: E402
@@ -34,7 +35,9 @@ def tabletop(tmp_path_factory):
 
 def test_files_dtypes_and_shapes(tabletop):
     d, s, _, root = tabletop
-    assert sorted(p.name for p in (root / "a").iterdir()) == sorted(SAMPLE_FILES)
+    glass = any(material_class(o["material"]) == TRANSPARENT for o in d["objects"])
+    expected = SAMPLE_FILES + (CLASS_FILE,) + ((BEHIND_FILE,) if glass else ())
+    assert sorted(p.name for p in (root / "a").iterdir()) == sorted(expected)
     assert not [p for p in root.iterdir() if p.name.startswith(".")]  # no temporary left
     assert s["color"].dtype == np.uint8 and s["color"].shape == (64, 64, 3)
     assert s["depth"].dtype == np.float32 and s["depth"].shape == (64, 64)
@@ -103,13 +106,14 @@ def test_refuses_existing_folder(tabletop, tmp_path):
 def test_shapes_fit_their_dimensions(shape):
     reset_blender()
     dims = [0.08, 0.05, 0.03]
-    params = {k: (v.lo + v.hi) / 2 for k, v in catalog.SHAPES[shape].params.items()}
+    params = {k: (v.lo + v.hi) / 2 if isinstance(v, catalog.Float) else v.options[0]
+              for k, v in catalog.SHAPES[shape].params.items()}
     obj = make_shape_object("o", shape, dims, params)
     bpy.context.view_layer.update()
     assert list(obj.dimensions) == pytest.approx(dims, abs=1e-6)
     corners = np.array([c[:] for c in obj.bound_box])
     assert (corners.min(0) + corners.max(0)) / 2 == pytest.approx([0, 0, 0], abs=1e-6)
-    if shape in catalog.shapes_in("heldout"):  # revolved profiles: closed, outward normals
+    if shape in catalog.shapes_in("heldout") or catalog.SHAPES[shape].vessel:  # closed, outward normals
         bm = bmesh.new()
         bm.from_mesh(obj.data)
         # Outward normals: positive signed volume (the mug's handle is an open tube in its wall).

@@ -83,6 +83,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--point-light-probability", type=float, default=defaults.point_light_probability, metavar="P",
                    help="material mode: probability of a point light near the camera (default "
                         f"{defaults.point_light_probability:g}; thesis IV.3: 0 in the first experiment, 1 in the second)")
+    p.add_argument("--transparent-fraction", type=float, default=defaults.transparent_fraction, metavar="F",
+                   help="tabletop mode: expected share of transparent objects (glass, clear plastic), in [0, 1] "
+                        f"(default {defaults.transparent_fraction:.2f})")
     p.add_argument("--settle-frames", type=int, default=defaults.settle_frames, metavar="F",
                    help=f"physics frames to let objects settle (depth mode; default {defaults.settle_frames})")
     p.add_argument("--workers", type=int, default=None, metavar="K",
@@ -134,12 +137,17 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
         raise InputError("--no-metallic and --point-light-probability are for --mode material")
     if args.keep_ir and args.sensor != "stereo":
         raise InputError("--keep-ir needs --sensor stereo (only the stereo level renders IR images)")
+    transparent = getattr(args, "transparent_fraction", SamplingSettings().transparent_fraction)
+    if not 0.0 <= transparent <= 1.0:  # also NaN
+        raise InputError(f"--transparent-fraction must be in [0, 1] (the expected share of transparent objects), "
+                         f"got {transparent}")
     return SamplingSettings(split=args.shapes, camera=_camera(args), texture_files=textures, hdri_files=hdris,
                             render_samples=args.samples, denoise=not args.no_denoise,
                             settle_frames=args.settle_frames, sensor=args.sensor, keep_ir=args.keep_ir,
                             material_metallic=not getattr(args, "no_metallic", False),
                             point_light_probability=getattr(args, "point_light_probability",
-                                                            SamplingSettings().point_light_probability))
+                                                            SamplingSettings().point_light_probability),
+                            transparent_fraction=transparent)
 
 
 # ---------------------------------------------------------------------------------------------

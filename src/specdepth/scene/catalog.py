@@ -50,6 +50,9 @@ class ShapeKind:
     stretch: float
     blender: str  # how the Blender layer makes it
     params: dict = field(default_factory=dict)
+    #: a shape real glass and clear plastic come as (hollow, thin-walled): transparent objects
+    #: draw their shape from these; opaque ones from every shape of the split
+    vessel: bool = False
 
 
 _SHAPES = (
@@ -66,6 +69,21 @@ _SHAPES = (
               {"bevel_ratio": Float(0.05, 0.3)}),
     ShapeKind("tube", "train", (1, 1, 1), 0.3, "cylinder with a coaxial hole (solidify/boolean)",
               {"inner_ratio": Float(0.4, 0.85)}),
+    # Vessels: hollow surfaces of revolution from random profiles (specdepth.scene.vessels) and a
+    # thin-walled box; wall_ratio is the wall's thickness over the widest diameter.
+    ShapeKind("tumbler", "train", (0.75, 0.75, 1.0), 0.15, "lathe: straight widening wall, thick base",
+              {"taper": Float(1.0, 1.4), "wall_ratio": Float(0.02, 0.05), "base_ratio": Float(0.04, 0.15)},
+              vessel=True),
+    ShapeKind("cup", "train", (1.0, 1.0, 0.85), 0.15, "lathe: rounded bowl, thin wall",
+              {"bottom_ratio": Float(0.55, 0.85), "wall_ratio": Float(0.015, 0.04)}, vessel=True),
+    ShapeKind("jar", "train", (0.8, 0.8, 1.0), 0.15, "lathe: body, shoulder, wide neck; open or closed",
+              {"shoulder_height": Float(0.65, 0.85), "neck_ratio": Float(0.55, 0.9), "wall_ratio": Float(0.02, 0.05),
+               "lid": Choice(("open", "closed"))}, vessel=True),
+    ShapeKind("vase", "train", (0.7, 0.7, 1.0), 0.1, "lathe: foot, belly, neck, flared lip",
+              {"belly_height": Float(0.2, 0.5), "neck_ratio": Float(0.3, 0.6), "lip_flare": Float(1.0, 1.6),
+               "wall_ratio": Float(0.02, 0.04)}, vessel=True),
+    ShapeKind("glass_box", "train", (1.0, 1.0, 1.0), 0.35, "box with walls; open or closed",
+              {"wall_ratio": Float(0.015, 0.04), "lid": Choice(("open", "closed"))}, vessel=True),
     # Held-out: everyday objects built from several primitives, never seen in training.
     ShapeKind("mug", "heldout", (1.0, 0.78, 0.95), 0.1, "open cylinder + torus-segment handle",
               {"wall_ratio": Float(0.05, 0.12)}),
@@ -74,15 +92,22 @@ _SHAPES = (
     ShapeKind("bowl", "heldout", (1.0, 1.0, 0.45), 0.15, "half UV sphere, solidified",
               {"wall_ratio": Float(0.03, 0.08)}),
     ShapeKind("capsule", "heldout", (0.5, 0.5, 1.0), 0.1, "cylinder with hemispherical caps"),
+    ShapeKind("wine_glass", "heldout", (0.6, 0.6, 1.0), 0.1, "lathe: foot, stem, bowl",
+              {"foot_ratio": Float(0.7, 1.0), "stem_ratio": Float(0.06, 0.12), "stem_height": Float(0.3, 0.5),
+               "rim_ratio": Float(0.75, 1.0), "wall_ratio": Float(0.015, 0.035)}, vessel=True),
+    ShapeKind("flask", "heldout", (0.8, 0.8, 1.0), 0.1, "lathe: Erlenmeyer cone and neck",
+              {"neck_ratio": Float(0.2, 0.35), "cone_height": Float(0.55, 0.75), "wall_ratio": Float(0.02, 0.04)},
+              vessel=True),
 )
 SHAPES: dict[str, ShapeKind] = {s.name: s for s in _SHAPES}
 
 
-def shapes_in(split: str) -> tuple[str, ...]:
-    """Names of the shape kinds in ``split`` (catalogue order)."""
+def shapes_in(split: str, vessels_only: bool = False) -> tuple[str, ...]:
+    """Names of the shape kinds in ``split`` (catalogue order); ``vessels_only``: only those
+    transparent objects are drawn from."""
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    return tuple(s.name for s in _SHAPES if s.split == split)
+    return tuple(s.name for s in _SHAPES if s.split == split and (s.vessel or not vessels_only))
 
 
 _COLOR = Float(0.0, 1.0)  # one linear-RGB channel; color params are 3 of these

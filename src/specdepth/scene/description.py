@@ -21,7 +21,9 @@ Top level (all required): ``format`` (=1), ``generator_version``, ``seed``, ``in
 ("tabletop" | "material"), ``settings`` (the SamplingSettings that made it), ``camera``,
 ``table``, ``environment``, ``objects``, ``lights``, ``physics`` (null in material mode),
 ``render``. Materials: ``finish``, ``base_color``, ``metallic``, ``roughness``, ``texture``
-(``kind``, ``scale``, ``params``; see :mod:`specdepth.scene.catalog`).
+(``kind``, ``scale``, ``params``; see :mod:`specdepth.scene.catalog`); finish ``transparent``
+(glass, clear plastic) adds ``transmission`` (0..1) and ``ior``, its base colour being the tint
+of the light it lets through.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from specdepth.scene.catalog import Choice
 
 FORMAT = 1
 MODES = ("tabletop", "material")
-FINISHES = ("mirror", "glossy", "rough", "any")
+FINISHES = ("mirror", "glossy", "rough", "any", "transparent")
 
 
 def _get(d: dict, key: str, where: str, types):
@@ -112,6 +114,12 @@ def _check_material(m: dict, where: str) -> None:
     _vec(m, "base_color", where, 3, 0.0, 1.0)
     _num(m, "metallic", where, 0.0, 1.0)
     _num(m, "roughness", where, 0.0, 1.0)
+    # Glass and clear plastic (generator version 6): transmission weight and index of refraction.
+    transparent = m["finish"] == "transparent"
+    if transparent or "transmission" in m:
+        _num(m, "transmission", where, 0.0, 1.0)
+    if transparent or "ior" in m:
+        _num(m, "ior", where, 1.0, 3.0)
     _check_texture(*_get(m, "texture", where, dict))
 
 

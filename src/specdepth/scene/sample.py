@@ -13,8 +13,14 @@ import numpy as np
 from specdepth.errors import InputError
 from specdepth.io import read_color, read_depth, read_normals
 from specdepth.jsonfile import read_json
+from specdepth.scene.material_class import class_map
 
+#: The files every sample has (and needs, to be read).
 SAMPLE_FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
+#: Written by generator version 6 on: every sample's material classes, and the depth behind the
+#: transparent objects when it has some. Older samples lack them (read_sample derives them).
+CLASS_FILE = "material_class.png"
+BEHIND_FILE = "depth_behind.exr"
 
 
 def _read_uint8_png(path: Path) -> np.ndarray:
@@ -27,9 +33,12 @@ def _read_uint8_png(path: Path) -> np.ndarray:
 def read_sample(folder: str | Path) -> dict:
     """Every file of a sample: color uint8 (H, W, 3), depth float32 (H, W) metres, normals
     float32 (H, W, 3), mask and boundary as stored (uint8 (H, W): instance ids; 255 on
-    boundaries), camera and scene as parsed JSON."""
+    boundaries), camera and scene as parsed JSON; material_class uint8 (H, W)
+    (:mod:`specdepth.scene.material_class`; from the mask and scene.json for samples made before
+    the file existed) and depth_behind float32 (H, W) metres (the depth with the transparent
+    objects hidden; the depth itself when the sample has none)."""
     folder = Path(folder)
-    return {
+    sample = {
         "color": read_color(folder / "color.png"),
         "depth": read_depth(folder / "depth.exr"),
         "normals": read_normals(folder / "normals.exr"),
@@ -38,3 +47,9 @@ def read_sample(folder: str | Path) -> dict:
         "camera": read_json(folder / "camera.json", "a sample's camera.json"),
         "scene": read_json(folder / "scene.json", "a sample's scene.json"),
     }
+    classes = folder / CLASS_FILE
+    sample["material_class"] = (_read_uint8_png(classes) if classes.is_file()
+                                else class_map(sample["mask"], sample["scene"]))
+    behind = folder / BEHIND_FILE
+    sample["depth_behind"] = read_depth(behind) if behind.is_file() else sample["depth"].copy()
+    return sample

@@ -20,7 +20,7 @@ from specdepth.scene.description import FORMAT, validate_description
 from specdepth.scene.presets import fov_deg
 from specdepth.scene.settings import SamplingSettings
 
-GENERATOR_VERSION = "specdepth.scene.sampling/5"
+GENERATOR_VERSION = "specdepth.scene.sampling/6"
 
 # Physics of the settle (recorded in each description's ``physics``; the Blender layer's
 # build.settle runs them). Bullet has no rolling resistance: with the description's damping
@@ -162,6 +162,27 @@ def sample_object_material(rng: np.random.Generator, settings: SamplingSettings)
     return {"finish": finish, "base_color": base, "metallic": metallic, "roughness": roughness, "texture": texture}
 
 
+#: Transparent objects (glass, clear plastic): index of refraction from water (1.33) to
+#: polycarbonate (1.59); nearly smooth; most clear, some faintly tinted.
+GLASS_IOR = (1.33, 1.6)
+GLASS_ROUGHNESS = (0.0, 0.1)
+GLASS_TRANSMISSION = (0.9, 1.0)
+GLASS_TINT_PROBABILITY = 0.35
+GLASS_TINT_STRENGTH = (0.05, 0.35)  # share of a random colour mixed into white
+
+
+def sample_transparent_material(rng: np.random.Generator) -> dict:
+    """Principled BSDF values of a glass or clear-plastic object: transmission, IOR, a clear or
+    faintly tinted base colour (the transmitted light's tint), no texture."""
+    tint = [1.0, 1.0, 1.0]
+    if rng.random() < GLASS_TINT_PROBABILITY:
+        t = _u(rng, GLASS_TINT_STRENGTH)
+        tint = [float(1.0 - t * (1.0 - c)) for c in _srgb_color(rng)]
+    return {"finish": "transparent", "base_color": tint, "metallic": 0.0,
+            "roughness": _u(rng, GLASS_ROUGHNESS), "transmission": _u(rng, GLASS_TRANSMISSION),
+            "ior": _u(rng, GLASS_IOR), "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
+
+
 def sample_table(rng: np.random.Generator, settings: SamplingSettings) -> dict:
     """A square-ish textured plane, top at z = 0, mostly matte dielectric (as real tables)."""
     texture = sample_texture(rng, settings, (0.5, 8.0))
@@ -214,15 +235,16 @@ def sample_environment(rng: np.random.Generator, settings: SamplingSettings,
             "params": {"background_color": _srgb_color(rng, 0.2, 0.9), "lights": lights}}
 
 
-def sample_shape(rng: np.random.Generator, settings: SamplingSettings) -> dict:
-    """Shape kind of the settings' split, its ``dimensions`` (metres, largest = sampled size)
-    and kind-specific ``shape_params``."""
-    kind = catalog.SHAPES[_pick(rng, catalog.shapes_in(settings.split))]
+def sample_shape(rng: np.random.Generator, settings: SamplingSettings, vessels_only: bool = False) -> dict:
+    """Shape kind of the settings' split (``vessels_only``: of its vessels), its ``dimensions``
+    (metres, largest = sampled size) and kind-specific ``shape_params``."""
+    kind = catalog.SHAPES[_pick(rng, catalog.shapes_in(settings.split, vessels_only))]
     stretch = rng.uniform(1 - kind.stretch, 1 + kind.stretch, 3)
     dims = np.asarray(kind.base_dims, dtype=float) * stretch
     dims *= _u(rng, settings.object_size_m) / dims.max()
     return {"shape": kind.name, "dimensions": [float(x) for x in dims],
-            "shape_params": {name: _u(rng, spec) for name, spec in kind.params.items()}}
+            "shape_params": {name: _pick(rng, spec.options) if isinstance(spec, Choice) else _u(rng, spec)
+                             for name, spec in kind.params.items()}}
 
 
 def _camera(settings: SamplingSettings, position, look_at) -> dict:
@@ -276,7 +298,12 @@ def sample_tabletop(seed: int, index: int, settings: SamplingSettings = Sampling
     """
     rng, (lo, hi), half_fov, table, environment = _begin(seed, index, settings)
     n = int(rng.integers(settings.min_objects, settings.max_objects + 1))
-    objects = [sample_shape(rng, settings) | {"material": sample_object_material(rng, settings)} for _ in range(n)]
+    objects = []
+    for _ in range(n):
+        if rng.random() < settings.transparent_fraction:
+            objects.append(sample_shape(rng, settings, vessels_only=True) | {"material": sample_transparent_material(rng)})
+        else:
+            objects.append(sample_shape(rng, settings) | {"material": sample_object_material(rng, settings)})
     for attempt in range(1000):
         distance = _u(rng, (lo + 0.1, hi - 0.15))
         # Drop disc: small enough to stay in view, objects may roll a little beyond it.

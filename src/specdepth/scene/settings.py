@@ -38,6 +38,9 @@ class SamplingSettings:
     hdri_probability: float = 0.75
     material_metallic: bool = True  # False: the thesis's second material experiment (metallic 0)
     point_light_probability: float = 0.5  # material mode: a point light near the camera
+    #: tabletop mode: each object is transparent (glass, clear plastic; a vessel shape) with
+    #: this probability, so it is the expected share of transparent objects
+    transparent_fraction: float = 1.0 / 3.0
     render_samples: int = 16
     denoise: bool = True
     settle_frames: int = 150  # DESIGN: objects still rolled at frame 120
@@ -64,9 +67,12 @@ class SamplingSettings:
             )
         if self.camera_elevation_deg[1] > 85:
             raise InputError("camera_elevation_deg must stay <= 85 (the up vector is world z)")
-        for name in ("hdri_probability", "point_light_probability"):
+        for name in ("hdri_probability", "point_light_probability", "transparent_fraction"):
             if not 0 <= getattr(self, name) <= 1:
                 raise InputError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.transparent_fraction > 0 and not catalog.shapes_in(self.split, vessels_only=True):
+            raise InputError(f"transparent_fraction is {self.transparent_fraction} but the {self.split!r} shapes have "
+                             "no vessel for a transparent object; use transparent_fraction 0 or another split")
         if self.sensor not in SENSOR_LEVELS:
             raise InputError(f"sensor must be one of {', '.join(map(str, SENSOR_LEVELS))}, got {self.sensor!r}")
         if self.keep_ir and self.sensor != "stereo":

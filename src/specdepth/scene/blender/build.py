@@ -18,8 +18,10 @@ import bmesh
 import numpy as np
 from mathutils import Matrix, Quaternion, Vector
 
+from specdepth.scene import catalog
 from specdepth.scene import sampling as _physics_defaults  # the settle's parameters, for old descriptions
 from specdepth.scene.description import camera_rotation
+from specdepth.scene.vessels import vessel_shells
 
 #: Rigid-body collision margin (metres). Blender's default (0.04) is bigger than the objects.
 COLLISION_MARGIN_M = 0.0005
@@ -121,6 +123,35 @@ def _bm_handle(bm, centre, major: float, minor: float, half_angle: float, n_arc:
             bm.faces.new((a[j], b[j], b[(j + 1) % n_minor], a[(j + 1) % n_minor]))
 
 
+def _bm_walled_box(bm, dims, wall: float, closed: bool) -> None:
+    """A box of outer size ``dims`` with walls ``wall`` thick: closed (an outer and an inner,
+    inward-facing shell) or open at the top (one shell: outer walls, rim, inner walls)."""
+    def box(size, z_top=None):
+        sx, sy, sz = (d / 2 for d in size)
+        top = sz if z_top is None else z_top
+        return [bm.verts.new((x, y, z)) for z in (-sz, top) for y in (-sy, sy) for x in (-sx, sx)]
+
+    def faces(v, flip, with_top):
+        quads = [(0, 2, 3, 1), (0, 1, 5, 4), (1, 3, 7, 5), (3, 2, 6, 7), (2, 0, 4, 6)] + ([(4, 5, 7, 6)] if with_top else [])
+        for q in quads:
+            bm.faces.new([v[i] for i in (reversed(q) if flip else q)])
+
+    outer = box(dims)
+    inner_size = [dims[0] - 2 * wall, dims[1] - 2 * wall, dims[2] - 2 * wall]
+    if closed:
+        faces(outer, False, True)
+        faces(box(inner_size), True, True)
+        return
+    # open: the inner box reaches up to the rim; its floor stays `wall` above the bottom
+    inner = box([inner_size[0], inner_size[1], dims[2] - wall], z_top=dims[2] / 2)
+    for v in inner:
+        v.co.z = max(v.co.z, -dims[2] / 2 + wall)
+    faces(outer, False, False)
+    faces(inner, True, False)
+    for a, b in ((4, 5), (5, 7), (7, 6), (6, 4)):  # the rim between the two top rings
+        bm.faces.new((outer[a], outer[b], inner[b], inner[a]))
+
+
 def _heldout_profile(shape: str, params: dict):
     """Lathe profile (r, z) of a held-out shape in its canonical proportions (catalog
     base_dims); the mug's body (its handle is added separately)."""
@@ -191,6 +222,12 @@ def _shape_bmesh(shape: str, dims, params: dict):
         # Catmull-Clark-like refinement: subdivide with smoothing once.
         bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=1, use_grid_fill=True, smooth=1.0)
         smooth = "all"
+    elif shape == "glass_box":  # walls built at the object's own size: no anisotropic thickness
+        _bm_walled_box(bm, dims, params["wall_ratio"] * max(dims), params["lid"] == "closed")
+    elif catalog.SHAPES[shape].vessel:
+        for shell in vessel_shells(shape, catalog.SHAPES[shape].base_dims, params):
+            _bm_lathe(bm, shell)
+        smooth = "sides"
     elif shape in ("capsule", "bottle", "bowl", "mug"):
         _bm_lathe(bm, _heldout_profile(shape, params))
         if shape == "mug":  # handle on +x: 0.22 beyond the body, ends buried in the wall
@@ -262,6 +299,24 @@ def _image_texture(params: dict) -> "bpy.types.Image":
     return image
 
 
+def _make_transmissive(nt, bsdf, m: dict) -> None:
+    """Glass: transmission and IOR on the Principled BSDF, and shadow rays let through (tinted)
+    instead of blocked. Cycles cannot carry a small light's caustics through glass, so without
+    this the glass would cast a black shadow, and the D435's projector dots would not reach
+    the table behind it (thin walls barely bend a ray, so a straight passage is close)."""
+    bsdf.inputs["Transmission Weight"].default_value = m["transmission"]
+    bsdf.inputs["IOR"].default_value = m["ior"]
+    out = next(n for n in nt.nodes if n.type == "OUTPUT_MATERIAL")
+    path = nt.nodes.new("ShaderNodeLightPath")
+    clear = nt.nodes.new("ShaderNodeBsdfTransparent")
+    clear.inputs["Color"].default_value = (*m["base_color"], 1.0)
+    mixer = nt.nodes.new("ShaderNodeMixShader")
+    nt.links.new(path.outputs["Is Shadow Ray"], mixer.inputs["Fac"])
+    nt.links.new(bsdf.outputs["BSDF"], mixer.inputs[1])
+    nt.links.new(clear.outputs["BSDF"], mixer.inputs[2])
+    nt.links.new(mixer.outputs["Shader"], out.inputs["Surface"])
+
+
 def make_material(name: str, m: dict) -> "bpy.types.Material":
     """Principled BSDF from a description material (texture colour rule: see catalog)."""
     mat = bpy.data.materials.new(name)
@@ -271,6 +326,8 @@ def make_material(name: str, m: dict) -> "bpy.types.Material":
     bsdf.inputs["Roughness"].default_value = m["roughness"]
     base = (*m["base_color"], 1.0)
     bsdf.inputs["Base Color"].default_value = base
+    if m.get("transmission", 0.0) > 0:
+        _make_transmissive(nt, bsdf, m)
     tex = m["texture"]
     kind, p = tex["kind"], tex["params"]
     if kind == "plain":

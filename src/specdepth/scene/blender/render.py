@@ -9,6 +9,11 @@ Files written (conventions: :mod:`specdepth`):
   background pixels get the inward normal of a large sphere around the scene, so no pixel is
   empty.
 - ``mask.png``: uint8 instance ids (the object-index pass = ``pass_index``), 0 = table/background.
+- ``material_class.png``: uint8 material class per pixel (:mod:`specdepth.scene.material_class`:
+  0 table/background, 1 diffuse, 2 specular, 3 transparent), from the mask and the materials.
+- ``depth_behind.exr`` (only when the scene has transparent objects): planar z of the first
+  non-transparent surface along each pixel's straight ray, metres, 0 = background: a second
+  depth render with the transparent objects hidden, equal to ``depth.exr`` off their pixels.
 - ``boundary.png``: uint8, 255 on depth boundaries: both pixels of every 4-neighbour pair whose
   depths differ by more than 2 % of the smaller one (or where one side is background), and of
   every pair with two different non-zero instance ids.
@@ -24,7 +29,8 @@ Files written (conventions: :mod:`specdepth`):
   stereo matching of the rendered IR pair; ``ir_left.png`` / ``ir_right.png`` (uint8) with
   ``keep_ir``.
 
-Depth and object index in Cycles come from each pixel's first camera sample, which the pixel
+On glass, depth, normals and index are the first surface the camera ray meets (the outer
+wall). Depth and object index in Cycles come from each pixel's first camera sample, which the pixel
 filter jitters (by default up to 1.5 px): they are exact for *a* point in the pixel's footprint.
 """
 
@@ -49,6 +55,7 @@ from specdepth.io.normals import write_normals_exr
 from specdepth.jsonfile import write_json
 from specdepth.scene.blender.build import build_scene, object_poses
 from specdepth.scene.description import camera_rotation, description_to_json
+from specdepth.scene.material_class import TRANSPARENT, class_map, material_class
 
 BOUNDARY_RELATIVE_JUMP = 0.02  # across an instance change
 SELF_OCCLUSION_JUMP = 0.10  # within one instance
@@ -191,6 +198,35 @@ def camera_json(camera: dict) -> dict:
             "world_to_camera": m.tolist(), "convention": "OpenCV: x right, y down, z forward"}
 
 
+def render_depth_behind_transparent(handles, description: dict, work_dir: Path) -> np.ndarray | None:
+    """Planar depth (float32 (H, W) metres, 0 = background) of the scene with its transparent
+    objects hidden, or None when it has none: one sample per pixel, depth pass only. The
+    objects are shown again afterwards."""
+    hidden = [obj for obj, o in zip(handles.objects, description["objects"])
+              if material_class(o["material"]) == TRANSPARENT]
+    if not hidden:
+        return None
+    scene = handles.scene
+    saved = (scene.cycles.samples, scene.cycles.use_denoising)
+    out_dir = work_dir / "behind"
+    out_dir.mkdir()
+    passes_to_exr(scene, out_dir, "behind", (("Depth", "Depth", "FLOAT"),))
+    scene.cycles.samples, scene.cycles.use_denoising = 1, False
+    for obj in hidden:
+        obj.hide_render = True
+    try:
+        bpy.ops.render.render(write_still=False)
+    finally:
+        for obj in hidden:
+            obj.hide_render = False
+        scene.cycles.samples, scene.cycles.use_denoising = saved
+    files = sorted(out_dir.glob("*.exr"))
+    if not files:
+        raise RuntimeError(f"Blender wrote no depth EXR into {out_dir}")
+    (z,) = _pick(read_exr(files[0]), "Depth", ["V"])
+    return np.where(np.isfinite(z) & (z > 0) & (z < BACKGROUND_DEPTH_M), z, 0).astype(np.float32)
+
+
 def render_passes(description: dict, work_dir: Path):
     """Build, settle and render; return (handles, dict of numpy passes)."""
     handles = build_scene(description)
@@ -207,7 +243,8 @@ def render_passes(description: dict, work_dir: Path):
     (z,) = _pick(ch, "Depth", ["V"])
     normal_world = np.stack(_pick(ch, "Normal", "XYZ"), axis=-1)
     (idx,) = _pick(ch, "IndexOB", ["V"])
-    return handles, {"rgb": rgb, "z": z, "normal_world": normal_world, "index": idx}
+    behind = render_depth_behind_transparent(handles, description, work_dir)
+    return handles, {"rgb": rgb, "z": z, "normal_world": normal_world, "index": idx, "z_behind": behind}
 
 
 def simulate_sensor(handles, description: dict, sample: dict, folder: Path, level: str, keep_ir: bool = False) -> None:
@@ -301,6 +338,12 @@ def render_sample(description: dict, out_dir: str | Path) -> Path:
         material_mode = description["mode"] == "material"
         write_color(tmp / "mask.png", np.where(ids > 0, 255, 0).astype(np.uint8) if material_mode else ids)
         write_boundaries_png(tmp / "boundary.png", boundaries(depth, ids).astype(np.float32))
+        classes = class_map(ids, description)
+        write_color(tmp / "material_class.png", classes)
+        depth_behind = depth
+        if p["z_behind"] is not None:  # the truth off the glass; the second render on it
+            depth_behind = np.where(classes == TRANSPARENT, p["z_behind"], depth).astype(np.float32)
+            write_depth_exr(tmp / "depth_behind.exr", depth_behind)
         (tmp / "camera.json").write_text(json.dumps(camera_json(cam), indent=2) + "\n")
         scene = dict(description) | {"settled": object_poses(handles),
                                      "settle_frames_simulated": handles.settle_frames_run}
@@ -312,6 +355,7 @@ def render_sample(description: dict, out_dir: str | Path) -> Path:
         sensor = description["render"].get("sensor")
         if sensor:
             sample = {"color": color, "depth": depth, "normals": normals, "mask": ids,
+                      "material_class": classes, "depth_behind": depth_behind,
                       "camera": camera_json(cam), "scene": scene}
             simulate_sensor(handles, description, sample, tmp, sensor["level"], bool(sensor.get("keep_ir")))
         assert depth.shape == (k["height"], k["width"])
