@@ -1,6 +1,7 @@
 """Whole-sample generation cost: N tabletop samples in one long-running process.
 
     python benchmarks/generate.py [-n 10] [--size 256] [--samples 16] [--no-denoise] [--threads T]
+                                  [--sensor rules|stereo] [--transparent-fraction F]
 
 Renders samples (seed 0, index 0..N-1, train split) at SIZE x SIZE into a temporary folder and
 prints a Markdown table: CPU-seconds per stage (build, physics, render, write), total CPU-s and
@@ -9,8 +10,8 @@ to N. ``import bpy`` is paid before the first sample and not counted. CPU time i
 ``time.process_time`` (all threads of this process, so Cycles' render threads are included).
 
 Stages: build = scene construction (build_scene minus settle); physics = rigid-body settle;
-render = render configuration + Cycles + reading the pass EXR; write = converting and writing
-the sample's files.
+render = render configuration + Cycles + reading the pass EXR (and the depth behind the glass);
+write = converting and writing the sample's files (and the sensor simulation, with --sensor).
 """
 
 from __future__ import annotations
@@ -37,6 +38,9 @@ def main(argv=None) -> None:
     ap.add_argument("--no-denoise", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=None, help="Cycles threads (default: the render module's)")
+    ap.add_argument("--sensor", choices=("rules", "stereo"), default=None, help="simulate the D435 too")
+    ap.add_argument("--transparent-fraction", type=float, default=None,
+                    help="expected share of transparent objects (default: the generator's)")
     args = ap.parse_args(argv)
 
     t_import = time.perf_counter()
@@ -66,7 +70,9 @@ def main(argv=None) -> None:
 
     # The default camera (square256, 39.6 deg FOV); other sizes keep its field of view.
     camera = "square256" if args.size == 256 else custom(args.size, args.size, 39.6)
-    settings = SamplingSettings(camera=camera, render_samples=args.samples, denoise=not args.no_denoise)
+    extra = {} if args.transparent_fraction is None else {"transparent_fraction": args.transparent_fraction}
+    settings = SamplingSettings(camera=camera, render_samples=args.samples, denoise=not args.no_denoise,
+                                sensor=args.sensor, **extra)
     rows = []
     rest = []
     with tempfile.TemporaryDirectory(prefix="specdepth-bench-") as tmp:
@@ -90,7 +96,8 @@ def main(argv=None) -> None:
         return statistics.mean(v), statistics.median(v)
 
     print(f"{args.n} tabletop samples, {args.size}x{args.size}, {args.samples} spp, "
-          f"denoise {'off' if args.no_denoise else 'on'}, threads {render_mod.THREADS}; "
+          f"denoise {'off' if args.no_denoise else 'on'}, threads {render_mod.THREADS}, sensor {args.sensor}, "
+          f"transparent fraction {settings.transparent_fraction:.2f}; "
           f"import bpy {import_s:.2f} s (not counted); objects per sample "
           f"{min(r['objects'] for r in rows)}-{max(r['objects'] for r in rows)}; "
           f"max rest displacement {max(rest) * 1000:.3f} mm\n")

@@ -1,9 +1,10 @@
 """``specdepth show``: a contact sheet of a generated dataset, for looking at it.
 
 One row per sample: colour | depth (colourised on the sample's own range, stated in metres) |
-normals ((n + 1) / 2 as RGB) | boundary | mask (instance ids, colourised; 0 = black), and
-when the dataset carries the D435 simulation, its raw depth (on the ground truth's range;
-black = no depth).
+normals ((n + 1) / 2 as RGB) | boundary | mask (instance ids, colourised; 0 = black) |
+material class (black table, grey diffuse, orange specular, cyan transparent), and when the
+dataset carries the D435 simulation, its raw depth (on the ground truth's range; black = no
+depth).
 """
 
 from __future__ import annotations
@@ -17,14 +18,17 @@ from specdepth.cli.console import console, stage
 from specdepth.errors import InputError
 from specdepth.scene.dataset import present_indices, read_dataset, sample_dir
 
-COLUMNS = ("colour", "depth", "normals", "boundary", "mask")
+COLUMNS = ("colour", "depth", "normals", "boundary", "mask", "material class")
+#: RGB of each material class (specdepth.scene.material_class order: background, diffuse,
+#: specular, transparent).
+CLASS_RGB = np.array([[0, 0, 0], [150, 150, 150], [255, 140, 0], [0, 220, 255]], np.uint8)
 PANEL_IN = 1.8
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("show", help="contact sheet of a generated dataset (colour, depth, normals, boundary, mask)",
+    p = sub.add_parser("show", help="contact sheet of a generated dataset (colour, depth, normals, boundary, mask, material class)",
                        description="Write a PNG with one row per sample of a dataset made by `specdepth generate`: "
-                                   "colour, depth (own range per sample), normals, boundaries and instance mask.")
+                                   "colour, depth (own range per sample), normals, boundaries, instance mask and material class.")
     p.add_argument("dataset", type=Path, metavar="OUT", help="dataset folder")
     p.add_argument("--n", type=int, default=16, metavar="N", help="number of samples, lowest indices first (default 16)")
     p.add_argument("--start", type=int, default=0, metavar="I", help="first sample index to show (default 0)")
@@ -53,7 +57,8 @@ def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]
     panels = [s["color"], colorize_depth(s["depth"], near, far),
               normals_to_rgb(s["normals"]),
               np.repeat(s["boundary"][..., None], 3, axis=2),
-              _mask_rgb(s["mask"])]
+              _mask_rgb(s["mask"]),
+              CLASS_RGB[np.minimum(s["material_class"], len(CLASS_RGB) - 1)]]
     if raw:
         path = folder / "raw_depth.png"
         raw_depth = read_depth(path) if path.exists() else np.zeros_like(s["depth"])

@@ -23,9 +23,11 @@ WALL_POINTS = 16
 
 def _curve(knots_z, knots_r, z0: float, z1: float, n: int = WALL_POINTS) -> list[tuple[float, float]]:
     """(r, z) on a monotone cubic through the knots (no overshoot: the widest knot stays the
-    widest point), n + 1 points from z0 to z1 (either direction)."""
+    widest point), n + 1 points from z0 to z1 (either direction) and the knots between."""
     f = PchipInterpolator(np.asarray(knots_z, float), np.asarray(knots_r, float))
-    zs = np.linspace(z0, z1, n + 1)
+    lo, hi = min(z0, z1), max(z0, z1)
+    zs = np.union1d(np.linspace(lo, hi, n + 1), [z for z in knots_z if lo <= z <= hi])
+    zs = zs if z1 >= z0 else zs[::-1]
     return [(float(f(z)), float(z)) for z in zs]
 
 
