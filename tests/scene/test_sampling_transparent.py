@@ -85,3 +85,24 @@ def test_vessel_profiles_are_hollow_with_walls_of_the_asked_thickness(shape):
             assert outer[top][0] - outer[top + 1][0] == pytest.approx(wall, rel=1e-6)
         else:
             assert outer[-1][1] - shells[1][0][1] == pytest.approx(wall, rel=1e-6)  # a lid as thick as the wall
+
+
+@pytest.mark.parametrize("shape", [s for s in catalog.SHAPES if catalog.SHAPES[s].vessel and s != "glass_box"])
+def test_vessel_walls_never_cross(shape):
+    """Over random parameters, the inner wall stays at least half a wall inside the outer one
+    (a crossing renders as black, self-intersecting glass)."""
+    kind = catalog.SHAPES[shape]
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        params = {k: rng.uniform(v.lo, v.hi) if isinstance(v, catalog.Float) else v.options[rng.integers(2)]
+                  for k, v in kind.params.items()}
+        shells = vessel_shells(shape, kind.base_dims, params)
+        first = shells[0]
+        top = max(range(len(first)), key=lambda i: (first[i][1], first[i][0]))
+        outer = first[1:top + 1][3 if shape == "wine_glass" else 0:]  # the wine glass's bowl, above its stem
+        inner = first[top + 1:] if len(shells) == 1 else shells[1]
+        z_out, r_out = np.array(outer).T[1], np.array(outer).T[0]
+        wall = params["wall_ratio"] * kind.base_dims[0]
+        for r, z in inner:
+            if r > 0 and z >= z_out.min():
+                assert r <= np.interp(z, z_out, r_out) - 0.5 * wall, (params, r, z)

@@ -32,13 +32,12 @@ def _curve(knots_z, knots_r, z0: float, z1: float, n: int = WALL_POINTS) -> list
 
 
 def _inner(outer: list[tuple[float, float]], wall: float, z_floor: float) -> list[tuple[float, float]]:
-    """The inner wall of ``outer`` (walked upwards), ``wall`` thick in r, walked downwards to
-    ``z_floor``, ending on the axis; points where the wall would close are dropped."""
-    pts = [(r - wall, z) for r, z in reversed(outer) if z >= z_floor and r - wall > 0.2 * wall]
-    if not pts or pts[-1][1] > z_floor:
-        r_last = pts[-1][0] if pts else max(outer[0][0] - wall, 0.2 * wall)
-        pts.append((r_last, z_floor))
-    return pts + [(0.0, z_floor)]
+    """The inner wall of ``outer`` (walked upwards, z not decreasing), ``wall`` thick in r,
+    walked downwards to ``z_floor``, ending on the axis; points where the wall would close
+    are dropped."""
+    pts = [(r - wall, z) for r, z in reversed(outer) if z > z_floor and r - wall > 0.2 * wall]
+    r_floor = float(np.interp(z_floor, [z for _, z in outer], [r for r, _ in outer])) - wall
+    return pts + [(max(r_floor, 0.2 * wall), z_floor), (0.0, z_floor)]
 
 
 def vessel_shells(shape: str, dims, params: dict) -> list[list[tuple[float, float]]]:
@@ -95,6 +94,6 @@ def vessel_shells(shape: str, dims, params: dict) -> list[list[tuple[float, floa
                       [stem_r, 0.6 * radius, radius, rim], bowl_z, height)
         outer = [(foot_r, 0.0), (foot_r, foot_t), (stem_r, foot_t + 0.04 * height)] + bowl
         floor = bowl_z + 0.2 * depth
-        inner = _inner([p for p in bowl if p[1] >= floor], wall, floor)
+        inner = _inner(bowl, wall, floor)
         return [[(0.0, 0.0)] + outer + inner]
     raise NotImplementedError(f"{shape!r} is not a vessel")
