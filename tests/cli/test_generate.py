@@ -65,7 +65,8 @@ def test_first_run_writes_samples_and_dataset_json(first, capfd):
     names = sorted(p.name for p in out.iterdir())
     assert names == [".generate.lock", "000000", "000001", "000002", DATASET_FILE]
     for i in range(3):
-        assert sorted(p.name for p in (out / f"{i:06d}").iterdir()) == sorted(SAMPLE_FILES)
+        names = {p.name for p in (out / f"{i:06d}").iterdir()} - {BEHIND_FILE}  # with glass only
+        assert sorted(names) == sorted(SAMPLE_FILES + (CLASS_FILE,))
     meta = json.loads((out / DATASET_FILE).read_text())
     assert meta["count"] == 3 and meta["complete"] == 3 and meta["mixed"] is False
     s = meta["settings"]
