@@ -10,7 +10,8 @@ weighted by window count (:func:`aggregate_reports`). Columns:
 - ``cleargrasp_d435`` (real; ``REALDATA/cleargrasp_d435``): raw = ``N-transparent-depth-img.exr``,
   truth = ``N-opaque-depth-img.exr`` (the same scene with painted copies of the glasses: itself a
   D435 capture with holes, so the edge band is taken from the filled truth), objects =
-  ``N-mask.png`` — **transparent glass**, not shiny metal. Depth is aligned to the 1280x720
+  ``N-mask.png`` — **transparent glass**, not shiny metal (so its objects are also the
+  transparent rows; it has no matte objects with truth). Depth is aligned to the 1280x720
   colour camera (fx 921); the noise model uses the IR focal length at that size, 921 x 427/615.
 - ``ucn_tabletop`` (real, no truth): ``*-depth.png`` (uint16 mm); holes near edges found in the
   filled raw depth. Its ``camera_params.json`` is a colour camera (fx 612.9 at 640x480); the
@@ -23,7 +24,10 @@ weighted by window count (:func:`aggregate_reports`). Columns:
   (uint16 mm, the simulator's output), ``depth.exr`` (truth), ``mask.png`` (instance ids),
   ``camera.json``, ``scene.json``; samples without ``raw_depth.png`` are skipped (with a note).
   Objects = mask > 0; shiny = objects whose material has roughness <= 0.1 and metallic >= 0.8.
-  Noise model fx: the IR imagers' (:func:`specdepth.sensor.ir_intrinsics` of the camera preset).
+  Transparent = ``material_class.png`` == TRANSPARENT (:mod:`specdepth.scene.material_class`;
+  from the mask and ``scene.json`` for a dataset without the file); matte objects = objects
+  with roughness >= 0.6, metallic <= 0.2 that are not transparent, each object's mask eroded by
+  3 px. Noise model fx: the IR imagers' (:func:`specdepth.sensor.ir_intrinsics` of the camera preset).
 - ``--analytic N``: N scenes of the numpy ray-cast simulator (:mod:`specdepth.synthetic.analytic`,
   424x240, seeds 0..N-1); shiny = its specular mask.
 
@@ -52,22 +56,31 @@ sys.path.insert(0, str(ROOT / "src"))  # run from a checkout without installing
 from specdepth.camera import Intrinsics  # noqa: E402
 from specdepth.camera.intrinsics import intrinsics_from_dict  # noqa: E402
 from specdepth.errors import InputError  # noqa: E402
-from specdepth.eval.sensor_stats import NOISE_BINS_M, aggregate_reports, sensor_report  # noqa: E402
+from specdepth.eval.sensor_stats import (NOISE_BINS_M, aggregate_reports, error_stats, sensor_report,  # noqa: E402
+                                          valid_fraction)
+from specdepth.jsonfile import json_safe  # noqa: E402
+from specdepth.scene.material_class import TRANSPARENT, class_map  # noqa: E402
 from specdepth.io import read_depth, read_exr  # noqa: E402
 from specdepth.io.depth import validate_depth  # noqa: E402
 from specdepth.jsonfile import read_json, write_json  # noqa: E402
 
 SHINY_MAX_ROUGHNESS = 0.1
 SHINY_MIN_METALLIC = 0.8
+#: Matte objects (issue 13): rough dielectrics, away from their silhouettes.
+MATTE_MIN_ROUGHNESS = 0.6
+MATTE_MAX_METALLIC = 0.2
+MATTE_ERODE_PX = 3
 #: D435 IR over colour focal length at 16:9 (848x480, 1280x720): 427 / 615 (specdepth.sensor.d435).
 IR_OVER_COLOR_16_9 = 427.0 / 615.0
 #: ... and at 640x480 (the bag: depth fx 390.43, colour fx 613.20).
 IR_OVER_COLOR_4_3 = 390.43145751953125 / 613.2036743164062
 
 
-def _frame(name, raw, intrinsics, truth=None, objects=None, shiny=None, fx_px=None, truth_complete=True):
+def _frame(name, raw, intrinsics, truth=None, objects=None, shiny=None, fx_px=None, truth_complete=True,
+           transparent=None, matte=None):
     return {"name": name, "raw": raw, "intrinsics": intrinsics, "truth": truth, "objects": objects,
-            "shiny": shiny, "fx_px": fx_px, "truth_complete": truth_complete}
+            "shiny": shiny, "fx_px": fx_px, "truth_complete": truth_complete,
+            "regions": {"transparent": transparent, "matte": matte}}
 
 
 def _exr_depth_nan_as_zero(path: Path) -> tuple[np.ndarray, int]:
@@ -106,7 +119,8 @@ def load_cleargrasp(folder: Path, quick: bool) -> tuple[list, list]:
         if nan:
             notes.append(f"cleargrasp {n}: {nan} NaN pixels in the opaque (truth) depth read as no depth")
         mask = cv2.imread(str(folder / f"{n}-mask.png"), cv2.IMREAD_GRAYSCALE) > 0
-        frames.append(_frame(n, raw, intr, truth, mask, None, intr.fx * IR_OVER_COLOR_16_9, truth_complete=False))
+        frames.append(_frame(n, raw, intr, truth, mask, None, intr.fx * IR_OVER_COLOR_16_9, truth_complete=False,
+                             transparent=mask))
     return frames, notes
 
 
@@ -145,6 +159,26 @@ def _shiny_ids(scene: dict) -> list[int]:
     return ids
 
 
+def _classes(folder: Path, mask: np.ndarray, scene: dict) -> np.ndarray:
+    """uint8 (H, W) material classes: ``material_class.png``, or (a dataset older than
+    generator version 6) from the instance mask and the scene description."""
+    png = folder / "material_class.png"
+    classes = cv2.imread(str(png), cv2.IMREAD_UNCHANGED) if png.is_file() else None
+    return class_map(mask, scene) if classes is None else (classes if classes.ndim == 2 else classes[..., 0])
+
+
+def _matte(mask: np.ndarray, scene: dict, classes: np.ndarray) -> np.ndarray:
+    """bool (H, W): the matte objects (roughness >= MATTE_MIN_ROUGHNESS, metallic <=
+    MATTE_MAX_METALLIC, not transparent), each object's mask eroded by MATTE_ERODE_PX."""
+    out = np.zeros(mask.shape, bool)
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * MATTE_ERODE_PX + 1,) * 2)
+    for obj in scene.get("objects", []):
+        m, i = obj.get("material", {}), int(obj["pass_index"])
+        if m.get("roughness", 0.0) >= MATTE_MIN_ROUGHNESS and m.get("metallic", 1.0) <= MATTE_MAX_METALLIC:
+            out |= cv2.erode((mask == i).astype(np.uint8), disc, borderValue=0) > 0
+    return out & (classes != TRANSPARENT)
+
+
 def load_sim(folder: Path, quick: bool) -> tuple[list, list]:
     from specdepth.sensor import ir_intrinsics
 
@@ -167,8 +201,10 @@ def load_sim(folder: Path, quick: bool) -> tuple[list, list]:
             mask = mask if mask.ndim == 2 else mask[..., 0]
             shiny = np.isin(mask, _shiny_ids(scene)) & (mask > 0)
             preset = scene.get("camera", {}).get("preset")
+            classes = _classes(p, mask, scene)
             frames.append(_frame(p.name, read_depth(p / "raw_depth.png"), intr, read_depth(p / "depth.exr"),
-                                 mask > 0, shiny, ir_intrinsics(intr, preset).fx))
+                                 mask > 0, shiny, ir_intrinsics(intr, preset).fx,
+                                 transparent=classes == TRANSPARENT, matte=_matte(mask, scene, classes)))
         except InputError as err:
             notes.append(f"{folder.name}/{p.name}: skipped ({err})")
     return frames, notes
@@ -184,6 +220,17 @@ def load_analytic(n: int, quick: bool) -> tuple[list, list]:
     return frames, []
 
 
+def _region_report(raw: np.ndarray, truth: np.ndarray | None, region: np.ndarray) -> dict | None:
+    """Valid fraction and :func:`error_stats` inside one region of a frame; None when the frame
+    has no such pixels (it then does not count in the mean over frames)."""
+    if not region.any():
+        return None
+    out = {"valid_fraction": valid_fraction(raw, region)}
+    if truth is not None:
+        out.update(error_stats(raw, truth, region))
+    return json_safe(out)
+
+
 def _report(frames: list, edge_px_640: float, window_px: int = 9) -> tuple[dict, list]:
     per_frame = []
     for f in frames:
@@ -191,6 +238,8 @@ def _report(frames: list, edge_px_640: float, window_px: int = 9) -> tuple[dict,
         edge = max(1, int(round(edge_px_640 * width / 640)))
         r = sensor_report(f["raw"], f["intrinsics"], f["truth"], f["objects"], f["shiny"], fx_px=f["fx_px"],
                           truth_complete=f["truth_complete"], edge_width_px=edge, window_px=window_px)
+        r["regions"] = {name: _region_report(f["raw"], f["truth"], region)
+                        for name, region in f["regions"].items() if region is not None}
         r["name"] = f["name"]
         per_frame.append(r)
     return aggregate_reports(per_frame), per_frame
@@ -208,6 +257,12 @@ def _get(d, *keys):
 
 def _fmt(x, digits=1, scale=1.0):
     return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x * scale:.{digits}f}"
+
+
+#: (key, row name, digits, scale) of the per-region rows (transparent, matte objects).
+REGION_ROWS = (("valid_fraction", "valid %", 1, 100.0), ("median_abs_mm", "median \\|raw − truth\\| mm", 1, 1.0),
+               ("pct_wrong", "% wrong > 10 mm", 1, 1.0), ("pct_wrong_too_far", "% of wrong too far", 0, 1.0),
+               ("pct_missing", "% missing", 1, 1.0))
 
 
 def _rows(aggs: dict[str, dict]) -> list[tuple[str, list[str]]]:
@@ -230,6 +285,12 @@ def _rows(aggs: dict[str, dict]) -> list[tuple[str, list[str]]]:
                                   ("pct_wrong", "% wrong > 10 mm", 1), ("pct_wrong_too_far", "% of wrong too far", 0),
                                   ("pct_missing", "% missing", 1)):
             rows.append((f"{label}: {name}", [_fmt(_get(a, "errors", region, key), digits) for a in cols]))
+    for region, label, stats in (("transparent", "transparent", REGION_ROWS),
+                                 ("matte", "matte objects", REGION_ROWS[:2])):
+        if not any(_get(a, "regions", region) for a in cols):
+            continue
+        for key, name, digits, scale in stats:
+            rows.append((f"{label}: {name}", [_fmt(_get(a, "regions", region, key), digits, scale) for a in cols]))
     for lo, hi in zip(NOISE_BINS_M, NOISE_BINS_M[1:]):
         cells = []
         for a in cols:

@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Rec. 601 luma weights of gamma-encoded R'G'B' (Y' of the Y'CbCr a camera streams and JPEG
+#: stores).
+REC601_LUMA = (0.299, 0.587, 0.114)
+
 
 def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
     """sRGB-encoded values in [0, 1] -> linear values in [0, 1] (float64 array)."""

@@ -11,7 +11,7 @@ import pytest
 
 from specdepth.cli.main import main
 from specdepth.scene.dataset import DATASET_FILE
-from specdepth.scene.sample import BEHIND_FILE, CLASS_FILE, SAMPLE_FILES
+from specdepth.scene.sample import BEHIND_FILE, SAMPLE_FILES, sample_files
 
 pytest.importorskip("bpy")
 
@@ -23,7 +23,7 @@ ARGS = ["--count", "3", "--seed", "5", "--resolution", "32x32", "--samples", "2"
 # Cycles' colour and normal passes vary by ~1 ulp between identical renders: colour is
 # quantised to 8 bits and normals to NORMAL_STEP, so they come out identical, except that a
 # value right at a rounding edge can land one step apart: normals are compared to one step.
-EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr") + (CLASS_FILE,)
+EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr")
 
 
 def _generate(out, *extra):
@@ -65,8 +65,8 @@ def test_first_run_writes_samples_and_dataset_json(first, capfd):
     names = sorted(p.name for p in out.iterdir())
     assert names == [".generate.lock", "000000", "000001", "000002", DATASET_FILE]
     for i in range(3):
-        names = {p.name for p in (out / f"{i:06d}").iterdir()} - {BEHIND_FILE}  # with glass only
-        assert sorted(names) == sorted(SAMPLE_FILES + (CLASS_FILE,))
+        scene = json.loads((out / f"{i:06d}" / "scene.json").read_text())
+        assert sorted(p.name for p in (out / f"{i:06d}").iterdir()) == sorted(sample_files(scene))
     meta = json.loads((out / DATASET_FILE).read_text())
     assert meta["count"] == 3 and meta["complete"] == 3 and meta["mixed"] is False
     s = meta["settings"]

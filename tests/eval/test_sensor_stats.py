@@ -236,6 +236,47 @@ def test_benchmark_sim_column(tmp_path, capsys):
     assert agg["errors"]["shiny"]["pct_missing"] == pytest.approx(50.0, abs=5.0)
 
 
+def test_benchmark_transparent_and_matte_rows(tmp_path, capsys):
+    """Transparent pixels from material_class.png, or from scene.json in a dataset made before the
+    file existed; matte objects eroded by 3 px. Object 1 matte, object 2 glass: half of it
+    missing, 30 % seen through (+50 mm), 20 % on the glass."""
+    sim = tmp_path / "sim"
+    k = Intrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
+    materials = [{"roughness": 0.8, "metallic": 0.0},
+                 {"roughness": 0.05, "metallic": 0.0, "transmission": 0.95, "ior": 1.5}]
+    scene = {"camera": {"preset": "custom"},
+             "objects": [{"pass_index": j + 1, "material": m} for j, m in enumerate(materials)]}
+    for i in range(2):
+        folder = sim / f"{i:06d}"
+        folder.mkdir(parents=True)
+        truth = _tilted_plane(k, 0.6, 0.2).astype(np.float32)
+        mask = np.zeros(truth.shape, np.uint8)
+        mask[10:20, 10:20], mask[30:40, 30:40] = 1, 2
+        raw = truth.copy()
+        raw[30:35, 30:40] = 0
+        raw[35:38, 30:40] += 0.05
+        write_depth_exr(folder / "depth.exr", truth)
+        write_depth_png(folder / "raw_depth.png", raw)
+        cv2.imwrite(str(folder / "mask.png"), mask)
+        (folder / "camera.json").write_text(json.dumps({"intrinsics": k.to_dict()}))
+        (folder / "scene.json").write_text(json.dumps(scene))
+        if i == 0:
+            classes = np.select([mask == 1, mask == 2], [1, 3], 0).astype(np.uint8)  # diffuse, transparent
+            cv2.imwrite(str(folder / "material_class.png"), classes)
+    out = tmp_path / "out.json"
+    bench = _load_benchmark()
+    assert bench.main(["--realdata", str(tmp_path / "none"), "--sim", f"{sim}:fake", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| transparent: valid % | 50.0 |" in printed and "| transparent: % of wrong too far | 100 |" in printed
+    assert "| matte objects: valid % | 100.0 |" in printed
+    frames = json.loads(out.read_text())["datasets"]["sim fake"]["frames"]
+    for f in frames:  # the same with and without material_class.png
+        glass, matte = f["regions"]["transparent"], f["regions"]["matte"]
+        assert glass["count_truth"] == 100 and glass["valid_fraction"] == pytest.approx(0.5)
+        assert glass["pct_wrong"] == pytest.approx(60.0) and glass["median_abs_mm"] == pytest.approx(50.0, abs=1.0)
+        assert matte["count_truth"] == 16 and matte["median_abs_mm"] < 0.6  # 10x10 eroded by 3 px: 4x4
+
+
 @pytest.mark.skipif(not (REALDATA / "cleargrasp_d435").is_dir(), reason="../shared/realdata is absent")
 def test_real_cleargrasp_frames_match_the_readme():
     """README: raw 51-86 % valid overall, 23-71 % inside the masks; median |raw - truth| 11-49 mm

@@ -24,7 +24,7 @@ from specdepth.errors import InputError
 from specdepth.io import read_normals
 from specdepth.scene.dataset import DATASET_FILE
 from specdepth.scene.distributed import INSTALL_HINT, RenderActor, _actor_problem, import_ray
-from specdepth.scene.sample import SAMPLE_FILES
+from specdepth.scene.sample import SAMPLE_FILES, sample_files
 
 ARGS = ["--count", "3", "--seed", "5", "--resolution", "32x32", "--samples", "2", "--settle-frames", "5"]
 EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr")
@@ -194,5 +194,6 @@ def test_ctrl_c_lets_renders_in_flight_finish_and_exits_130(tmp_path):
     assert 1 <= len(samples) < COUNT_CTRL_C
     assert not [n for n in names if ".tmp-" in n]  # the renders in flight were finished
     for n in samples:
-        assert sorted(p.name for p in (out / n).iterdir()) == sorted(SAMPLE_FILES)
+        scene = json.loads((out / n / "scene.json").read_text())
+        assert sorted(p.name for p in (out / n).iterdir()) == sorted(sample_files(scene))
     assert json.loads((out / DATASET_FILE).read_text())["complete"] == len(samples)

@@ -14,7 +14,7 @@ from specdepth.colorspace import srgb_to_linear  # noqa: E402
 from specdepth.geometry.normals import normals_from_depth  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
-from specdepth.scene.sample import SAMPLE_FILES, read_sample  # noqa: E402
+from specdepth.scene.sample import read_sample, sample_files  # noqa: E402
 from specdepth.scene.blender import render_sample  # noqa: E402
 from specdepth.scene.description import camera_rotation, project  # noqa: E402
 
@@ -29,7 +29,7 @@ def test_heldout_tabletop_renders(tmp_path):
     assert {o["shape"] for o in d["objects"]} <= set(catalog.shapes_in("heldout"))
     folder = render_sample(d, tmp_path / "h")
     s = read_sample(folder)
-    assert sorted(p.name for p in folder.iterdir()) == sorted(SAMPLE_FILES)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(sample_files(d))
     assert s["color"].shape == (64, 64, 3) and s["depth"].shape == (64, 64)
     # normals agree with the depth map (as the train render test)
     nd, ok = normals_from_depth(s["depth"], Intrinsics(**s["camera"]["intrinsics"]))

@@ -14,8 +14,7 @@ from specdepth.camera import Intrinsics  # noqa: E402
 from specdepth.geometry.normals import normals_from_depth  # noqa: E402
 from specdepth.scene import SamplingSettings, custom, sample_material_scene, sample_tabletop  # noqa: E402
 from specdepth.scene import catalog  # noqa: E402
-from specdepth.scene.material_class import TRANSPARENT, material_class  # noqa: E402
-from specdepth.scene.sample import BEHIND_FILE, CLASS_FILE, SAMPLE_FILES, read_sample  # noqa: E402
+from specdepth.scene.sample import read_sample, sample_files  # noqa: E402
 from specdepth.scene.blender import build_scene, render_sample  # noqa: E402
 from specdepth.scene.blender.build import make_shape_object, reset_blender  # noqa: E402
 from specdepth.scene.description import project  # noqa: E402
@@ -35,9 +34,7 @@ def tabletop(tmp_path_factory):
 
 def test_files_dtypes_and_shapes(tabletop):
     d, s, _, root = tabletop
-    glass = any(material_class(o["material"]) == TRANSPARENT for o in d["objects"])
-    expected = SAMPLE_FILES + (CLASS_FILE,) + ((BEHIND_FILE,) if glass else ())
-    assert sorted(p.name for p in (root / "a").iterdir()) == sorted(expected)
+    assert sorted(p.name for p in (root / "a").iterdir()) == sorted(sample_files(d))
     assert not [p for p in root.iterdir() if p.name.startswith(".")]  # no temporary left
     assert s["color"].dtype == np.uint8 and s["color"].shape == (64, 64, 3)
     assert s["depth"].dtype == np.float32 and s["depth"].shape == (64, 64)

@@ -98,12 +98,13 @@ def ring(mask: np.ndarray, radius_px: int) -> np.ndarray:
 
 SETTINGS = SamplingSettings(camera=K, render_samples=4, denoise=False, min_objects=2, max_objects=3,
                             object_size_m=(0.07, 0.1), object_distance_m=(0.3, 0.65),
-                            camera_elevation_deg=(40.0, 55.0))
+                            camera_elevation_deg=(40.0, 55.0), transparent_fraction=0.0, color_stream=False)
 
 
 def _with_materials(d: dict, finish: str, metallic: float, roughness: float) -> dict:
     d = copy.deepcopy(d)
     for o in d["objects"]:
+        o["material"] = {k: v for k, v in o["material"].items() if k not in ("transmission", "ior")}
         o["material"] |= {"finish": finish, "metallic": metallic, "roughness": roughness}
     d["table"]["material"] |= {"finish": "rough", "metallic": 0.0, "roughness": 0.8}
     return d

@@ -12,7 +12,8 @@ from specdepth.scene.sample import read_sample
 from specdepth.sensor.rules import simulate_rules
 
 needs_bpy = pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="needs bpy (specdepth[render])")
-ARGS = ["--count", "2", "--seed", "4", "--resolution", "64x48", "--samples", "2", "--no-denoise"]
+# 128x96: at 64x48 the D435's disparity noise alone (σZ ∝ Z² / fx) is near the 10 mm median bound
+ARGS = ["--count", "2", "--seed", "4", "--resolution", "128x96", "--samples", "2", "--no-denoise"]
 
 
 def _raw(folder):
@@ -26,7 +27,7 @@ def test_generate_with_rules_writes_the_simulation_and_sensor_reproduces_it(tmp_
     for i in range(2):
         folder = out / f"{i:06d}"
         raw = _raw(folder)
-        assert raw.dtype == np.uint16 and raw.shape == (48, 64)
+        assert raw.dtype == np.uint16 and raw.shape == (96, 128)
         expected = np.round(simulate_rules(read_sample(folder)) / 0.001).astype(np.uint16)
         np.testing.assert_array_equal(raw, expected)  # the same simulation, from the files
         meta = json.loads((folder / "raw_depth.json").read_text())
@@ -71,8 +72,8 @@ def test_contact_sheet_shows_the_raw_depth(tmp_path):
     out = tmp_path / "ds"
     assert main(["generate", str(out), *ARGS[:1], "1", *ARGS[2:], "--sensor", "rules"]) == 0
     panels, _ = load_panels(out / "000000", raw=True)
-    assert len(panels) == 6
+    assert len(panels) == 7  # colour, depth, normals, boundary, mask, material class, raw
     raw = _raw(out / "000000")
-    assert (panels[5][raw == 0] == 0).all() and (panels[5][raw > 0].max(axis=-1) > 0).all()
+    assert (panels[6][raw == 0] == 0).all() and (panels[6][raw > 0].max(axis=-1) > 0).all()
     assert main(["show", str(out), "-o", str(tmp_path / "sheet.png")]) == 0
     assert cv2.imread(str(tmp_path / "sheet.png")) is not None

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from specdepth.cli.console import console
 from specdepth.errors import InputError
-from specdepth.scene.sample import SAMPLE_FILES
+from specdepth.scene.sample import REQUIRED_FILES
 from specdepth.sensor.outputs import LEVELS
 
 _SAMPLE_RE = re.compile(r"^\d{6}$")
@@ -55,7 +55,7 @@ def sample_folders(path: Path) -> list[Path]:
         if not folders:
             raise InputError(f"{path}: neither a sample folder (no scene.json) nor a dataset with sample folders")
     for folder in folders:
-        missing = [name for name in SAMPLE_FILES if not (folder / name).is_file()]
+        missing = [name for name in REQUIRED_FILES if not (folder / name).is_file()]
         if missing:
             raise InputError(f"{folder}: not a complete sample (missing {', '.join(missing)}); "
                              "make samples with `specdepth generate`")

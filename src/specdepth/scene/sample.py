@@ -13,14 +13,23 @@ import numpy as np
 from specdepth.errors import InputError
 from specdepth.io import read_color, read_depth, read_normals
 from specdepth.jsonfile import read_json
-from specdepth.scene.material_class import class_map
+from specdepth.scene.material_class import TRANSPARENT, class_map, material_class
 
-#: The files every sample has (and needs, to be read).
-SAMPLE_FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
-#: Written by generator version 6 on: every sample's material classes, and the depth behind the
-#: transparent objects when it has some. Older samples lack them (read_sample derives them).
+#: The files a sample needs to be read (every generator version writes them).
+REQUIRED_FILES = ("color.png", "depth.exr", "normals.exr", "mask.png", "boundary.png", "camera.json", "scene.json")
+#: Written from generator version 6 on: every sample's material classes, and the depth behind
+#: the transparent objects when it has some. Older samples lack them (read_sample derives them).
 CLASS_FILE = "material_class.png"
 BEHIND_FILE = "depth_behind.exr"
+#: The files every sample the generator writes now has.
+SAMPLE_FILES = REQUIRED_FILES + (CLASS_FILE,)
+
+
+def sample_files(scene: dict) -> tuple[str, ...]:
+    """The files the generator writes for the scene description ``scene`` (sensor outputs
+    aside): :data:`SAMPLE_FILES`, and :data:`BEHIND_FILE` when it has transparent objects."""
+    glass = any(material_class(o["material"]) == TRANSPARENT for o in scene.get("objects", ()))
+    return SAMPLE_FILES + ((BEHIND_FILE,) if glass else ())
 
 
 def _read_uint8_png(path: Path) -> np.ndarray:

@@ -23,6 +23,13 @@ the camera causes them (thesis III.1 lists what a D435 gets wrong on shiny close
    table plane; where it hits the table the raw depth is the virtual point's,
    Z · (|P| + |Q - P|) / |P| (too far: the thesis's shiny box taking the table's depth); where
    it misses, there is no depth. Glossy surfaces lose their highlights and are noisier.
+6b. Transparent surfaces (``sample["material_class"]`` == TRANSPARENT; the real ClearGrasp D435
+   frames): per blob, depth on the glass along its rim, where its normal mirrors the projector
+   into the left imager, or on a colour highlight (the dots it reflects); else the depth of the
+   first opaque surface behind it (``sample["depth_behind"]``, too far), taken a few pixels off
+   against the normal as refraction would, with a probability that falls as the gap behind the
+   glass grows; else none. The glass's silhouettes, grazing rims and shadows follow rules 3-5 as
+   any surface's.
 7. Noise: subpixel disparity noise (σZ = Z² σd / (f B)), correlated over about the matcher's
    window and larger on curved shiny surfaces (failure 4); disparity on the ASIC's subpixel
    grid, depth on the 1 mm grid of the raw stream.
@@ -49,7 +56,9 @@ itself, are not in the reflection), and a reflection that misses the table gives
 real room would sometimes give a far, wrong depth); dot texture, IR albedo and ambient light
 are not modelled (dark or IR-absorbing surfaces are not harder than bright ones); the colour
 image stands in for the IR image when finding highlights; occlusion is tested against the
-surfaces the colour camera sees. Cost: ~0.12-0.15 s a frame at 848x480 on one core of this
+surfaces the colour camera sees (glass occludes and casts projector shadows like an opaque
+surface; the real frames show such holes beside glasses); refraction is a lateral shift, not a
+ray traced through the walls. Cost: ~0.12-0.15 s a frame at 848x480 on one core of this
 machine (numba kernels, ``cache=True``).
 """
 
@@ -65,6 +74,7 @@ from scipy.special import ndtri
 
 from specdepth.colorspace import srgb_to_linear
 from specdepth.camera.intrinsics import intrinsics_from_dict
+from specdepth.scene.material_class import TRANSPARENT
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
 from specdepth.sensor.warp import visible_from
 
@@ -97,18 +107,20 @@ class RulesParams:
     shadow_blob_px: float = 2.0
     #: Tolerance of the visibility tests (:func:`~specdepth.sensor.warp.visible_from`): a point
     #: counts as hidden when it lies behind the surface a viewer sees by more than
-    #: ``visibility_rel_tol`` · z + ``visibility_abs_tol_m``. 1 % + 2 mm keeps a grazing table
-    #: from hiding itself through resampling and still finds a 1 cm step.
-    visibility_rel_tol: float = 0.01
+    #: ``visibility_rel_tol`` · z + ``visibility_abs_tol_m``. 2 % + 2 mm keeps a table seen at
+    #: 80-85 deg from hiding itself through resampling (1 % hid it in stripes) and still finds
+    #: a 1.4 cm step at 0.6 m.
+    visibility_rel_tol: float = 0.02
     visibility_abs_tol_m: float = 0.002
 
     # -- 4. grazing angles -------------------------------------------------------------------
     #: Angle between the surface normal and the ray to the left imager at which dropout starts:
-    #: beyond ~70 deg the dots stretch into streaks and little IR comes back.
-    grazing_start_deg: float = 70.0
-    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between); at 85 deg
-    #: a D435 measures almost nothing.
-    grazing_full_deg: float = 85.0
+    #: beyond ~75 deg the dots stretch into streaks and little IR comes back.
+    grazing_start_deg: float = 75.0
+    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between). Fitted to
+    #: the stereo level (rendered dots, SGBM) on matte tables: it loses 8-20 % at 75-80 deg and
+    #: 36-52 % at 80-85 (70-85 deg here lost 40-52 % and 85-91 %).
+    grazing_full_deg: float = 88.0
     grazing_max_prob: float = 1.0
     #: Correlation length of the grazing decisions.
     grazing_blob_px: float = 1.5
@@ -121,9 +133,10 @@ class RulesParams:
     #: Width of the hole band on either side of an edge: holes with probability
     #: ``edge_hole_prob`` up to this distance, falling linearly to 0 at twice it (the left-right
     #: check and the texture threshold reject windows that straddle the edge: the black
-    #: outlines of thesis Figure 29).
-    edge_hole_band_px: float = 1.5
-    edge_hole_prob: float = 0.4
+    #: outlines of thesis Figure 29). 1.5 px and 0.4 left 8 % holes on matte objects 3 px
+    #: inside their silhouettes (the stereo level: 3 %).
+    edge_hole_band_px: float = 1.0
+    edge_hole_prob: float = 0.3
     #: Correlation length of the edge holes (short: the outline is ragged, "randomly thinned").
     edge_hole_blob_px: float = 0.8
     #: Edge fattening: a pixel behind the foreground (by more than an edge's disparity jump)
@@ -200,6 +213,55 @@ class RulesParams:
     speckle_max_area_px: float = 40.0
     speckle_max_diff_px: float = 1.0
 
+    # -- 6b. transparent surfaces (material class TRANSPARENT: glass, clear plastic) ----------
+    #: Fitted to the real ClearGrasp D435 frames (benchmarks/sensor_calibration.py; there the
+    #: gap behind the glass was found by fitting the table plane to the ground truth).
+    #: Per blob, a transparent pixel gives one of: depth on the glass itself (the dots the glass
+    #: reflects), the depth of the surface behind it (``sample["depth_behind"]``: too far), or
+    #: none. On the glass first: with probability ``on_glass_prob`` where the normal mirrors the
+    #: projector into the left imager — full while the angle between the normal and the bisector
+    #: of the directions to the two is below ``on_glass_full_deg``, 0 beyond
+    #: ``on_glass_zero_deg`` (smoothstep in between) — and ``on_glass_highlight_prob`` on a
+    #: highlight of the colour image (found as for glossy surfaces, rule 6). Both are weak: in
+    #: the real frames glass facing the camera (normal within 10 deg of the view ray) and bright
+    #: glass are no more often correct than the rest.
+    on_glass_prob: float = 0.1
+    on_glass_full_deg: float = 3.0
+    on_glass_zero_deg: float = 10.0
+    on_glass_highlight_prob: float = 0.1
+    #: And ``on_glass_rim_prob`` · exp(-d / ``on_glass_rim_m``) along the glass's rim, d being
+    #: the distance (metres, at the glass's depth) to its outline (its pixels on the near side of
+    #: a depth edge, rule 5; not where it stands on the table): near its outline a wall is seen
+    #: obliquely, reflects strongly (Fresnel) and bends the view sharply, so it shows texture at
+    #: its own depth. In the real frames correct depth on glass
+    #: falls from ~1/3 of the pixels at the outline to ~1/8 at 15 mm inside and ~0 beyond 25 mm.
+    on_glass_rim_prob: float = 0.4
+    on_glass_rim_m: float = 0.02
+    #: Correlation length of the on-glass decisions (spots large enough to outlive rule 8).
+    on_glass_blob_px: float = 3.0
+    #: Seen through (where not on the glass): probability ``see_through_prob`` · (1 -
+    #: smoothstep(gap; ``see_through_full_gap_m``, ``see_through_zero_gap_m``)), gap = planar
+    #: depth behind - depth of the glass, metres. Through a short gap (the foot of a glass on the
+    #: table) both imagers see nearly the same refracted image of the surface behind; through a
+    #: long one their images differ and no window matches. In the real frames 73 % of the glass
+    #: pixels with a 2-4 cm gap see the table, 34 % at 6-8 cm, 20 % at 12-15 cm, none beyond
+    #: 20 cm. Nothing behind (the world): no depth.
+    see_through_prob: float = 1.0
+    see_through_full_gap_m: float = 0.04
+    see_through_zero_gap_m: float = 0.18
+    #: Correlation length of the see-through decisions (the real frames' regions are large).
+    see_through_blob_px: float = 6.0
+    #: Refraction, cheaply: the point seen through lies ``refraction_shift_px`` · (1 - 1/ior) ·
+    #: |n_xy| IR pixels from the pixel, against the image-plane component n_xy of the glass's
+    #: normal (a ray bends into the glass), and its depth is ``depth_behind`` there (never
+    #: nearer than the glass). ``default_ior`` for a transparent material without an ``ior``.
+    refraction_shift_px: float = 4.0
+    default_ior: float = 1.5
+    #: Disparity noise of a see-through pixel is (1 + ``see_through_noise_gain``) times a matte
+    #: surface's (``rig.subpixel_rms_px``): the matcher sees the surface behind, not the glass's
+    #: curvature (in the real frames see-through depth lies within ~3 mm of the table plane).
+    see_through_noise_gain: float = 0.0
+
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
             if name.endswith("_prob") and not 0.0 <= value <= 1.0:
@@ -212,6 +274,12 @@ class RulesParams:
             raise ValueError("RulesParams: need 0 <= grazing_start_deg < grazing_full_deg <= 90")
         if not 0.0 <= self.noise_correlated_fraction <= 1.0:
             raise ValueError("RulesParams.noise_correlated_fraction must be in [0, 1]")
+        if not 0.0 <= self.on_glass_full_deg < self.on_glass_zero_deg <= 90.0:
+            raise ValueError("RulesParams: need 0 <= on_glass_full_deg < on_glass_zero_deg <= 90")
+        if not self.see_through_full_gap_m < self.see_through_zero_gap_m:
+            raise ValueError("RulesParams: need see_through_full_gap_m < see_through_zero_gap_m")
+        if not self.default_ior >= 1.0 or not self.see_through_noise_gain >= 0.0:
+            raise ValueError("RulesParams: need default_ior >= 1 and see_through_noise_gain >= 0")
 
 
 # --------------------------------------------------------------------------------------------
@@ -454,6 +522,77 @@ def virtual_depth(z, rays, normals, plane) -> np.ndarray:
     return np.where(hit, z * (dist + t) / dist, 0.0)
 
 
+def ior_table(scene: dict | None, default: float) -> np.ndarray:
+    """Index of refraction per mask id, float32 (256,): a material's ``ior``, else ``default``."""
+    ior = np.full(256, default, np.float32)
+    for obj in (scene or {}).get("objects", ()):
+        i = int(obj["pass_index"])
+        if 0 < i < 256 and "ior" in obj["material"]:
+            ior[i] = obj["material"]["ior"]
+    return ior
+
+
+def _transparent_pixels(sample: dict, surface: np.ndarray) -> np.ndarray:
+    """bool (H, W): surface pixels of class TRANSPARENT; none without ``material_class``."""
+    classes = sample.get("material_class")
+    if classes is None:
+        return np.zeros(surface.shape, bool)
+    classes = np.asarray(classes)
+    if classes.shape != surface.shape:
+        raise ValueError(f"sample material_class must be {surface.shape}, got {classes.shape}")
+    return surface & (classes == TRANSPARENT)
+
+
+def _glass_step(where, outline, sample, depth, normals, ids, highlight, f_glass, f_see, k, s, rig, params, scene):
+    """Rule 6b on the pixels ``where`` (bool (H, W)); ``outline`` (bool (H, W)) is the glass's
+    silhouette, from which the rim is measured; ``k`` the colour intrinsics, ``s`` colour pixels
+    per IR pixel. Returns (on_glass, see_through), bool (H, W), and the depth seen through,
+    float32 (H, W) metres (0 elsewhere)."""
+    h, w = depth.shape
+    idx = np.flatnonzero(where)
+    v, u = np.divmod(idx, w)
+    z = depth.ravel()[idx].astype(np.float64)
+    p = np.stack([(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z], axis=1)
+    n = normals.reshape(-1, 3)[idx].astype(np.float64)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+    def towards(origin):
+        d = np.asarray(origin, dtype=np.float64) - p
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+
+    # on the glass: the normal bisects the directions to the projector and the left imager
+    half = towards(rig.projector_in_color_m) + towards(rig.left_ir_in_color_m)
+    half /= np.maximum(np.linalg.norm(half, axis=1, keepdims=True), 1e-12)
+    angle = np.degrees(np.arccos(np.clip(np.sum(n * half, axis=1), -1.0, 1.0)))
+    facing = 1.0 - _smoothstep(angle, params.on_glass_full_deg, params.on_glass_zero_deg)
+    rim = np.exp(-_distance(outline).ravel()[idx] * z / (k.fx * max(params.on_glass_rim_m, 1e-9)))
+    p_glass = np.zeros((h, w), np.float32)
+    p_glass.ravel()[idx] = np.maximum(np.maximum(params.on_glass_prob * facing, params.on_glass_rim_prob * rim),
+                                      params.on_glass_highlight_prob * highlight.ravel()[idx])
+    on_glass = _draw(f_glass, p_glass, where & (p_glass > 0))
+
+    # seen through, a refraction's shift off the pixel, never nearer than the glass
+    behind = sample.get("depth_behind")
+    behind = depth if behind is None else np.asarray(behind, dtype=np.float32)
+    if behind.shape != depth.shape:
+        raise ValueError(f"sample depth_behind must be {depth.shape}, got {behind.shape}")
+    ior = ior_table(scene, params.default_ior)[ids.ravel()[idx]].astype(np.float64)
+    shift = params.refraction_shift_px * s * (1.0 - 1.0 / ior)
+    us = np.clip(np.rint(u - shift * n[:, 0]), 0, w - 1).astype(np.intp)
+    vs = np.clip(np.rint(v - shift * n[:, 1]), 0, h - 1).astype(np.intp)
+    zb = behind[vs, us].astype(np.float64)
+    zb = np.where(zb >= z, zb, behind.ravel()[idx])
+    gap = np.where(zb > 0, zb - z, np.inf)
+    p_see = np.zeros((h, w), np.float32)
+    p_see.ravel()[idx] = params.see_through_prob * (1.0 - _smoothstep(
+        gap, params.see_through_full_gap_m, params.see_through_zero_gap_m))
+    see_through = _draw(f_see, p_see, where & ~on_glass & (p_see > 0))
+    z_see = np.zeros((h, w), np.float32)
+    z_see.ravel()[idx] = zb
+    z_see[~see_through] = 0.0
+    return on_glass, see_through, z_see
+
+
 def _rng_for(sample: dict, seed) -> np.random.Generator:
     if seed is not None:
         return np.random.default_rng([int(seed), RULES_STREAM])
@@ -477,7 +616,10 @@ def simulate_rules(sample: dict, rig: D435Rig = D435Rig(), params: RulesParams =
             towards the camera), ``camera`` (``intrinsics``; ``world_to_camera`` for the table
             plane). Optional: ``mask`` (uint8 ids, 0 = table), ``color`` (uint8 RGB, for
             highlights), ``scene`` (materials, table, camera preset; seed and index, which are
-            needed unless ``seed`` is given).
+            needed unless ``seed`` is given), ``material_class`` (uint8 (H, W),
+            :mod:`specdepth.scene.material_class`; absent = nothing transparent) and
+            ``depth_behind`` (float32 (H, W) metres, the first opaque surface behind glass;
+            absent = ``depth``).
         rig: the camera's geometry and matcher limits.
         params: the rules' parameters.
         seed: replaces the scene's (seed, index) as the source of randomness.
@@ -498,8 +640,10 @@ def simulate_rules_layers(sample: dict, rig: D435Rig = D435Rig(), params: RulesP
     (unlit) and ``shadow_loss``, ``grazing``, ``edge`` (either side of a depth edge),
     ``edge_hole``, ``fattened``, ``thinned``, ``mirror`` (shows a virtual image),
     ``mirror_miss`` (its reflection misses the table), ``highlight`` and ``highlight_loss``,
-    ``out_of_range``, ``speckle`` — float32 (H, W) ``edge_distance_px`` (IR pixels),
-    ``mirror_strength``, ``gloss``, ``noise_sigma_px``; and ``ir``, the IR intrinsics."""
+    ``transparent`` (class TRANSPARENT), ``on_glass``, ``see_through`` (depth of what lies
+    behind) and ``transparent_loss`` (neither), ``out_of_range``, ``speckle`` — float32 (H, W)
+    ``edge_distance_px`` (IR pixels), ``mirror_strength``, ``gloss``, ``noise_sigma_px``; and
+    ``ir``, the IR intrinsics."""
     depth = np.ascontiguousarray(sample["depth"], dtype=np.float32)
     if depth.ndim != 2:
         raise ValueError(f"sample depth must be (H, W), got {depth.shape}")
@@ -527,6 +671,8 @@ def simulate_rules_layers(sample: dict, rig: D435Rig = D435Rig(), params: RulesP
     f_high = fields.normal(params.highlight_blob_px)
     f_white = fields.normal(0.0)
     f_corr = fields.normal(params.noise_correlation_px)
+    f_glass = fields.normal(params.on_glass_blob_px)  # new fields go last: older outputs keep their bytes
+    f_see = fields.normal(params.see_through_blob_px)
     layers: dict = {"ir": ir}
     surface = depth > 0
 
@@ -613,18 +759,30 @@ def simulate_rules_layers(sample: dict, rig: D435Rig = D435Rig(), params: RulesP
             highlight = cv2.dilate(highlight.astype(np.uint8), _disc(grow)).astype(bool)
         highlight &= glossy
     layers["highlight"] = highlight
-    layers["highlight_loss"] = high_loss = _draw(f_high, params.highlight_dropout_prob * gloss, highlight)
+    # 6b. transparent surfaces follow their own rule, highlights included
+    transparent = _transparent_pixels(sample, surface)
+    high_loss = _draw(f_high, params.highlight_dropout_prob * gloss, highlight & ~transparent)
+    layers["highlight_loss"] = high_loss
+    glass = transparent & ~fattened & ~thinned & ~mirror
+    on_glass, see_through = np.zeros((h, w), bool), np.zeros((h, w), bool)
+    if glass.any():
+        on_glass, see_through, z_see = _glass_step(glass, transparent & fg_edge, sample, depth, normals, ids,
+                                                   highlight, f_glass, f_see, color_k, s, rig, params, scene)
+        z[see_through] = z_see[see_through]
+    glass_loss = glass & ~on_glass & ~see_through
+    layers.update(transparent=transparent, on_glass=on_glass, see_through=see_through, transparent_loss=glass_loss)
 
     # 7. disparity noise (larger on curved shiny surfaces), range, subpixel and depth grids
     sigma = np.full((h, w), rig.subpixel_rms_px, np.float32)
     if glossy.any():
         bend = np.minimum(_curvature(normals, ids, edge, gloss) * np.float32(s) / params.curvature_ref_rad_per_px, 1.0)
         sigma *= 1.0 + gloss * (params.glossy_noise_gain + params.curved_noise_gain * bend)
+    sigma[see_through] = np.float32(rig.subpixel_rms_px * (1.0 + params.see_through_noise_gain))
     layers["noise_sigma_px"] = sigma
     # a pixel's own point must be seen by both imagers; a pixel fattened over empty background
     # has no point of its own and shows the foreground
     valid = np.where(surface, seen_left & seen_right, fattened)
-    valid &= (z > 0) & ~shadow_loss & ~grazing & ~edge_hole & ~high_loss
+    valid &= (z > 0) & ~shadow_loss & ~grazing & ~edge_hole & ~high_loss & ~glass_loss
     a = params.noise_correlated_fraction
     out = np.empty((h, w), np.float32)
     fixed = np.empty((h, w), np.int16)

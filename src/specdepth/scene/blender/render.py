@@ -2,7 +2,8 @@
 
 Files written (conventions: :mod:`specdepth`):
 - ``color.png``: uint8 sRGB (the linear render through the plain sRGB transfer curve, which is
-  Blender's "Standard" view transform), 3 channels.
+  Blender's "Standard" view transform), 3 channels; with ``render.color_stream`` (tabletop
+  mode's default) through the D435 colour-stream model (:mod:`specdepth.sensor.color_stream`).
 - ``depth.exr``: planar z in metres, float32, channel Z; 0 = background (no surface).
 - ``normals.exr``: OpenCV camera-frame unit normals towards the camera, float32 R, G, B. Surface
   pixels come from Cycles' normal pass (averaged over the pixel's samples, renormalised);
@@ -56,6 +57,7 @@ from specdepth.jsonfile import write_json
 from specdepth.scene.blender.build import build_scene, object_poses
 from specdepth.scene.description import camera_rotation, description_to_json
 from specdepth.scene.material_class import TRANSPARENT, class_map, material_class
+from specdepth.sensor.color_stream import apply_color_stream, color_stream_rng, params_from_json
 
 BOUNDARY_RELATIVE_JUMP = 0.02  # across an instance change
 SELF_OCCLUSION_JUMP = 0.10  # within one instance
@@ -332,6 +334,10 @@ def render_sample(description: dict, out_dir: str | Path) -> Path:
         normals = (np.round(normals / NORMAL_STEP) * NORMAL_STEP).astype(np.float32)
         ids = np.where(has, np.round(p["index"]), 0).astype(np.uint8)
         color = _srgb8(p["rgb"])
+        stream = description["render"].get("color_stream")
+        if stream:  # the photo a D435 would give; the sensor model sees it too, as on a rerun
+            color = apply_color_stream(color, color_stream_rng(description["seed"], description["index"]),
+                                       params_from_json(stream))
         write_color(tmp / "color.png", color)
         write_depth_exr(tmp / "depth.exr", depth)
         write_normals_exr(tmp / "normals.exr", normals)
