@@ -154,7 +154,7 @@ def test_bad_inputs_are_refused():
 
 
 W, H, FOV = 160, 120, 24.0
-SEED = 3
+SEED = 5  # a cube (object 1, the mirror) and a sphere
 PLAIN = {"kind": "plain", "scale": 1.0, "params": {}}
 
 
@@ -168,6 +168,8 @@ def tabletop(mirror: bool) -> dict:
                                 max_objects=2, object_distance_m=(0.3, 0.7), object_size_m=(0.06, 0.1),
                                 camera_elevation_deg=(50.0, 70.0))
     d = sample_tabletop(SEED, 0, settings)
+    for o in d["objects"]:  # opaque whatever the sampler drew
+        o["material"] = {k: v for k, v in o["material"].items() if k not in ("transmission", "ior")}
     d["table"]["material"].update(finish="rough", metallic=0.0, roughness=1.0, base_color=[0.6, 0.6, 0.6],
                                   texture=PLAIN)
     for i, o in enumerate(d["objects"]):
@@ -239,7 +241,8 @@ def test_ir_pair_is_8bit_greyscale_with_dots(rendered):
     d, left, right, _, _ = rendered["matte"]
     for img in (left, right):
         assert img.dtype == np.uint8 and img.shape == (H, W)
-        assert 150 < np.percentile(img, 99) < 255  # auto-exposure: 99th percentile at 220 DN
+    # auto-exposure: the mean of the 8-bit pair (clipped dots included) at 96 DN
+    assert 0.5 * (left.mean() + right.mean()) == pytest.approx(96.0, abs=1.0)
     # the dots: a bright sparse pattern over a dim ambient
     assert np.percentile(left, 50) < 0.5 * np.percentile(left, 99)
 
@@ -255,7 +258,7 @@ def test_matte_scene_is_measured_densely_and_accurately(rendered):
     gt = rendered["matte"][3]
     assert ok.sum() > 5000
     valid = ok & (raw > 0)
-    # measured: 98.0 % valid, median |error| 0.99 mm (table 0.98, object 1.5), p90 2.8 mm
+    # measured: 97.7 % valid, median |error| 1.1 mm (table 1.1, objects 1.0), p90 3.1 mm
     assert valid.sum() / ok.sum() >= 0.95
     assert np.median(np.abs(raw - gt)[valid]) <= 0.002
     assert raw[raw > 0].min() >= RIG.min_range_m(ir_k) - RIG.depth_unit_m
@@ -270,10 +273,10 @@ def test_mirror_object_takes_the_reflected_depth(rendered):
     missing = obj & (raw == 0)
     too_far = obj & (raw > 0) & (err > 0.01)
     too_near = obj & (raw > 0) & (err < -0.01)
-    # measured: 86 % of its pixels missing or > 10 mm off (9 % missing, 77 % too far, 0 too near)
+    # measured: 96 % of its pixels missing or > 10 mm off (36 % missing, 56 % too far, 4 % too near)
     assert (missing | too_far | too_near).sum() / obj.sum() >= 0.30
     assert too_far.sum() > too_near.sum()
-    # the same object, matte, is measured (in the matte scene: 5 % missing, 23 % bad, mostly
+    # the same object, matte, is measured (in the matte scene: 7 % missing, 10 % bad, mostly
     # at its silhouette)
     dm, lm, rm, gtm, idsm = rendered["matte"]
     raw_m, _, _ = _raw_and_measurable(dm, lm, rm, gtm, idsm)
@@ -314,7 +317,7 @@ def test_pair_without_passes_renders_the_dimmed_lights():
         handles, _ = render_passes(d, Path(work))
         left, right = render_ir_pair(handles, d, samples=2)
     assert left.dtype == right.dtype == np.uint8 and left.shape == right.shape == (48, 64)
-    assert 150 < np.percentile(left, 99) < 255 and left.tobytes() != right.tobytes()
+    assert 0.5 * (left.mean() + right.mean()) == pytest.approx(96.0, abs=1.0) and left.tobytes() != right.tobytes()
 
 
 def test_ambient_source_takes_passes_or_a_sample():
@@ -357,5 +360,5 @@ def test_holes_and_wrong_depth_gather_at_silhouettes(rendered):
     bad = (raw == 0) | (np.abs(raw - gt) > 0.01)
     rate_band, rate_away = bad[band].mean(), bad[away].mean()
     print(f"stereo: missing or > 10 mm off in the 3-px silhouette band {rate_band:.3f}, away {rate_away:.3f}")
-    # measured: 0.379 in the band, 0.024 away
+    # measured: 0.244 in the band, 0.028 away
     assert band.sum() > 300 and rate_band >= 3 * rate_away and rate_band > 0.1

@@ -117,9 +117,9 @@ class RulesParams:
     #: Angle between the surface normal and the ray to the left imager at which dropout starts:
     #: beyond ~75 deg the dots stretch into streaks and little IR comes back.
     grazing_start_deg: float = 75.0
-    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between). Fitted to
-    #: the stereo level (rendered dots, SGBM) on matte tables: it loses 8-20 % at 75-80 deg and
-    #: 36-52 % at 80-85 (70-85 deg here lost 40-52 % and 85-91 %).
+    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between). Towards the
+    #: stereo level (rendered dots, SGBM), which loses 3-16 % of a matte table at 75-80 deg and
+    #: 10-13 % at 80-85: 75-88 deg loses 6-13 and 27-47 % (70-85 deg lost 40-52 and 85-91 %).
     grazing_full_deg: float = 88.0
     grazing_max_prob: float = 1.0
     #: Correlation length of the grazing decisions.

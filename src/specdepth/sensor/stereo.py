@@ -60,12 +60,14 @@ class SGBMParams:
     #: matches back within this many pixels; 0 disables it (one SGBM run less).
     lr_check_px: float = 1.0
     #: The D435's "texture threshold": a left pixel whose block_size window has a standard
-    #: deviation below this (8-bit levels) has no texture to match and is dropped, as the
-    #: camera does. Without it SGBM's smoothness paths fill dark textureless patches (a mirror
+    #: deviation below this (8-bit levels) has no texture to match and is dropped (the D435's
+    #: High Accuracy preset has one, its Default preset none). Without it SGBM's smoothness paths fill dark textureless patches (a mirror
     #: that reflects the dim IR surroundings) with their neighbours' depth. 0 = off. Measured
     #: on 3 scenes at 848x480 (0 / 3 / 5 / 8 DN): mirror-like pixels missing or > 10 mm off
-    #: 32 / 51 / 66 / 82 %, other surfaces within 1 m valid 99.5 / 98.7 / 96.6 / 91.2 %.
-    texture_threshold_dn: float = 4.0
+    #: 32 / 51 / 66 / 82 %, other surfaces within 1 m valid 99.5 / 98.7 / 96.6 / 91.2 %. With
+    #: the mean-intensity exposure (``IRNoise``), 20 held-out 424x240 scenes (0 / 2 / 3 / 4 DN):
+    #: holes away from depth edges 1.8 / 2.5 / 4.5 / 7.1 % (real D435 captures: 4.0-4.3 %).
+    texture_threshold_dn: float = 3.0
     #: The best matching cost must beat the second best (beyond ±1 px) by this percentage.
     uniqueness_ratio: int = 10
     #: Speckle filter: connected regions of similar disparity smaller than this fraction of

@@ -31,10 +31,11 @@ Model (every length in metres, OpenCV camera axes; rig geometry from
   ambient effects (highlights of the dimmed lights move with the surface, not with the
   mirror image) -- 8 % of the colour light under the projector's dots. Without ``passes``
   the dimmed lights are rendered in Cycles instead (noisier, same cost).
-- Exposure and sensor: a linear sensor; auto-exposure maps the 99th percentile of the two
-  views' luminance to ``IRNoise.exposure_target_dn`` (one gain for both, as the D435 shares
-  its exposure); then shot-like Gaussian noise (variance ``read_dn**2 + I / conversion``: 1 DN
-  read noise, 3.1 DN at 220 DN), rounding and clipping to 8 bits.
+- Exposure and sensor: a linear sensor; auto-exposure holds the mean of the two exposed
+  (clipped) views at ``IRNoise.exposure_target_dn`` (one gain for both, as the D435 shares its
+  exposure; its AE holds the mean intensity of its ROI at a set point, and near dots may
+  saturate); then shot-like Gaussian noise (variance ``read_dn**2 + I / conversion``:
+  1 DN read noise, 2.2 DN at 96 DN), rounding and clipping to 8 bits.
 - Cycles: the description's samples (or ``samples``), no denoising (it wipes the dots), only
   the combined pass, its seeds from (seed, index) and the view; pixel filter unchanged.
 
@@ -103,10 +104,14 @@ class DotPattern:
 class IRNoise:
     """Exposure and noise of the IR imagers, in 8-bit digital numbers (DN)."""
 
-    #: Auto-exposure: the 99th percentile of the pair's luminance lands here.
-    exposure_target_dn: float = 220.0
-    #: The exposure percentile.
-    exposure_percentile: float = 99.0
+    #: Auto-exposure: the mean of the exposed 8-bit pair (or its ``exposure_percentile``) lands
+    #: here (:func:`exposure_gain`).
+    #: 96 DN = 0.375 of full scale: the D435 (D430 module) default preset's AE set point, 1536,
+    #: read on a 12-bit scale. (The 99th percentile at 220 DN let the nearest dots set the gain
+    #: and left the far table's dots under the texture threshold.)
+    exposure_target_dn: float = 96.0
+    #: None: expose on the mean (the D435's AE); a number: on that percentile instead.
+    exposure_percentile: float | None = None
     #: Read noise, DN RMS.
     read_dn: float = 1.0
     #: Conversion gain, electrons per DN: shot-noise variance = I / conversion (I in DN).
@@ -326,11 +331,34 @@ def ir_seed(description: dict, seed: int | None = None) -> int:
     return cycles_seed(description) if seed is None else int(seed)
 
 
+def exposure_gain(lum: np.ndarray, noise: IRNoise = IRNoise()) -> float:
+    """DN per unit of linear luminance ``lum`` (any shape): the gain that puts the mean of the
+    clipped 8-bit image at ``noise.exposure_target_dn`` (an AE measures the image it outputs, so
+    clipped dots do not count at their full brightness), or the ``exposure_percentile`` there."""
+    x = np.sort(np.maximum(np.asarray(lum, dtype=np.float64).ravel(), 0.0))
+    if noise.exposure_percentile is not None:
+        return noise.exposure_target_dn / max(float(np.percentile(x, noise.exposure_percentile)), 1e-6)
+    target, n = noise.exposure_target_dn, x.size
+    below = np.concatenate([[0.0], np.cumsum(x)])  # below[j]: sum of the j darkest
+
+    def clipped_mean(g: float) -> float:
+        j = int(np.searchsorted(x, 255.0 / g, side="right"))  # pixels that do not clip
+        return (g * below[j] + 255.0 * (n - j)) / n
+
+    lo = target / max(float(below[-1] / n), 1e-12)  # the unclipped gain: its clipped mean <= target
+    hi = lo
+    while clipped_mean(hi) < target and hi < lo * 1e6:
+        hi *= 2.0
+    for _ in range(60):  # the clipped mean rises monotonically with the gain
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if clipped_mean(mid) < target else (lo, mid)
+    return hi
+
+
 def expose(left: np.ndarray, right: np.ndarray, seed: int, noise: IRNoise = IRNoise()):
     """Linear luminance pair -> uint8 pair: one auto-exposure gain for both views, shot-like
     Gaussian noise (variance read² + I / conversion, I in DN), rounding, clipping."""
-    ref = np.percentile(np.concatenate([left.ravel(), right.ravel()]), noise.exposure_percentile)
-    gain = noise.exposure_target_dn / max(float(ref), 1e-6)
+    gain = exposure_gain(np.concatenate([left.ravel(), right.ravel()]), noise)
     rng = np.random.default_rng([int(seed), 0x12])
     out = []
     for img in (left, right):
