@@ -78,7 +78,7 @@ def test_material_mode_values_and_options():
 def test_material_mode_exposure_stays_in_the_environments_range():
     # Version 4 drew the point light's power whatever its distance (0.6-240 W/m^2 at the
     # object) and clipped close objects; now the irradiance at the object is bounded.
-    point = SamplingSettings(material_metallic=False, point_light_probability=1.0)
+    point = SamplingSettings(material_metallic=False, point_light_probability=1.0, material_environment="legacy")
     irradiance, sky = [], []
     for i in range(200):
         d = sample_material_scene(3, i, point)

@@ -32,6 +32,7 @@ from specdepth.cli.console import console
 from specdepth.errors import InputError
 from specdepth.scene import HDRI_SUFFIXES, PRESET_NAMES, TEXTURE_SUFFIXES, SamplingSettings, custom, scan_asset_folder
 from specdepth.scene.dataset import MODES, dataset_settings, open_dataset
+from specdepth.scene.settings import MATERIAL_ENVIRONMENTS
 from specdepth.scene.worker import load_renderer, silence_output
 
 DEFAULT_FOV_DEG = 40.0
@@ -86,6 +87,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--transparent-fraction", type=float, default=defaults.transparent_fraction, metavar="F",
                    help="tabletop mode: expected share of transparent objects (glass, clear plastic), in [0, 1] "
                         f"(default {defaults.transparent_fraction:.2f})")
+    p.add_argument("--material-environment", choices=MATERIAL_ENVIRONMENTS, default=defaults.material_environment,
+                   help="material mode's lighting: studio (softboxes, strip lights and windows whose reflections "
+                        "show roughness) or legacy (generator version 5's sky, studio and emitters) (default "
+                        f"{defaults.material_environment})")
+    p.add_argument("--clean-color", action="store_true",
+                   help="tabletop mode: keep color.png the clean render instead of a D435 colour-stream photo "
+                        "(noise, blur and sharpening, exposure and white-balance error, YUYV, sometimes JPEG)")
     p.add_argument("--settle-frames", type=int, default=defaults.settle_frames, metavar="F",
                    help=f"physics frames to let objects settle (depth mode; default {defaults.settle_frames})")
     p.add_argument("--workers", type=int, default=None, metavar="K",
@@ -147,7 +155,9 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
                             material_metallic=not getattr(args, "no_metallic", False),
                             point_light_probability=getattr(args, "point_light_probability",
                                                             SamplingSettings().point_light_probability),
-                            transparent_fraction=transparent)
+                            transparent_fraction=transparent,
+                            material_environment=getattr(args, "material_environment",
+                                                         SamplingSettings().material_environment))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -153,6 +153,6 @@ TEXTURE_WEIGHTS = {k: 1.0 for k in TEXTURE_KINDS} | {"plain": 2.0, "image": 2.0}
 IMAGE_SOURCES = ("skimage", "file")
 
 #: World lighting. ``hdri`` needs user files (SamplingSettings.hdri_files).
-ENVIRONMENT_KINDS = ("sky", "studio", "emitters", "hdri")
+ENVIRONMENT_KINDS = ("sky", "studio", "emitters", "hdri", "photo_studio")  # photo_studio: material mode
 SKY_PARAMS = {"sun_elevation_deg": Float(5.0, 70.0), "air_density": Float(0.5, 2.0),
               "dust_density": Float(0.0, 3.0), "ozone_density": Float(0.5, 2.0)}

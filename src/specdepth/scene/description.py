@@ -42,6 +42,7 @@ from specdepth.scene.catalog import Choice
 
 FORMAT = 1
 MODES = ("tabletop", "material")
+AREA_LIGHT_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")  # Blender area-light outlines
 FINISHES = ("mirror", "glossy", "rough", "any", "transparent")
 
 
@@ -145,9 +146,13 @@ def _check_light(light: dict, where: str) -> None:
     _get(light, "type", where, str)
     _vec(light, "position", where)
     _vec(light, "color", where, 3, 0.0, 1.0)
-    for key in ("power_w", "emission_strength", "size_m", "radius_m"):
+    for key in ("power_w", "emission_strength", "size_m", "size_y_m", "radius_m"):
         if key in light:
             _num(light, key, where, 0.0)
+    if "shape" in light:  # an area light's outline (Blender's names); size_y_m for the oblong ones
+        _choice(light, "shape", where, AREA_LIGHT_SHAPES)
+    if "roll_deg" in light:  # about the light's axis, after aiming it at look_at
+        _num(light, "roll_deg", where, 0.0, 360.0)
 
 
 def _check_environment(e: dict, where: str) -> None:
@@ -164,6 +169,12 @@ def _check_environment(e: dict, where: str) -> None:
         lights, lwhere = _get(params, "lights", pwhere, list)
         for i, light in enumerate(lights):
             _check_light(light, f"{lwhere}[{i}]")
+            if kind == "photo_studio":  # aimed area lights of a given outline and power
+                _choice(light, "type", f"{lwhere}[{i}]", ("area",))
+                _choice(light, "shape", f"{lwhere}[{i}]", AREA_LIGHT_SHAPES)
+                for key in ("size_m", "size_y_m", "power_w"):
+                    _num(light, key, f"{lwhere}[{i}]", 0.0)
+                _vec(light, "look_at", f"{lwhere}[{i}]")
 
 
 def _check_object(o: dict, where: str, mode: str) -> None:

@@ -11,6 +11,8 @@ from specdepth.scene import catalog, presets
 
 #: Levels of the D435 simulation a dataset can carry (None: ground truth only).
 SENSOR_LEVELS = (None, "rules", "stereo")
+#: Lighting of material-mode scenes (SamplingSettings.material_environment).
+MATERIAL_ENVIRONMENTS = ("studio", "legacy")
 
 
 @dataclass(frozen=True)
@@ -38,9 +40,17 @@ class SamplingSettings:
     hdri_probability: float = 0.75
     material_metallic: bool = True  # False: the thesis's second material experiment (metallic 0)
     point_light_probability: float = 0.5  # material mode: a point light near the camera
+    #: material mode's lighting: "studio" (softboxes, strips, windows: sampling's photo studio,
+    #: in place of the sky / studio / emitters; hdri_files are still drawn) or "legacy"
+    #: (generator version 5's draw)
+    material_environment: str = "studio"
     #: tabletop mode: each object is transparent (glass, clear plastic; a vessel shape) with
     #: this probability, so it is the expected share of transparent objects
     transparent_fraction: float = 1.0 / 3.0
+    #: tabletop mode: color.png is what a D435's colour stream would give (noise, blur and
+    #: sharpening, exposure and white-balance error, YUYV, sometimes JPEG;
+    #: :mod:`specdepth.sensor.color_stream`); False keeps the clean render
+    color_stream: bool = True
     render_samples: int = 16
     denoise: bool = True
     settle_frames: int = 150  # DESIGN: objects still rolled at frame 120
@@ -67,6 +77,9 @@ class SamplingSettings:
             )
         if self.camera_elevation_deg[1] > 85:
             raise InputError("camera_elevation_deg must stay <= 85 (the up vector is world z)")
+        if self.material_environment not in MATERIAL_ENVIRONMENTS:
+            raise InputError(f"material_environment must be one of {', '.join(MATERIAL_ENVIRONMENTS)}, "
+                             f"got {self.material_environment!r}")
         for name in ("hdri_probability", "point_light_probability", "transparent_fraction"):
             if not 0 <= getattr(self, name) <= 1:
                 raise InputError(f"{name} must be in [0, 1], got {getattr(self, name)}")

@@ -450,9 +450,12 @@ def make_world(env: dict, render: dict) -> None:
     world.cycles.sample_map_resolution = int(render.get("importance_map_resolution", 256))
 
 
-def _aim(obj, target) -> None:
+def _aim(obj, target, roll_deg: float = 0.0) -> None:
+    """Point the object's -z at ``target``, its y as near world z as it goes, then turn it by
+    ``roll_deg`` about its own z."""
     direction = Vector(target) - obj.location
-    obj.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
+    track = direction.to_track_quat("-Z", "Y") @ Quaternion((0.0, 0.0, 1.0), math.radians(roll_deg))
+    obj.rotation_euler = track.to_euler()
 
 
 def make_light(name: str, light: dict) -> "bpy.types.Object":
@@ -462,14 +465,16 @@ def make_light(name: str, light: dict) -> "bpy.types.Object":
         data = bpy.data.lights.new(name, kind.upper())
         data.color = color
         data.energy = light.get("power_w", 10.0)
-        if kind == "area":
+        if kind == "area":  # a square unless the description names an outline (photo studio)
+            data.shape = light.get("shape", "SQUARE")
             data.size = light.get("size_m", 0.5)
+            data.size_y = light.get("size_y_m", data.size)
         elif kind == "point":
             data.shadow_soft_size = light.get("radius_m", 0.01)
         obj = bpy.data.objects.new(name, data)
         obj.location = light["position"]
         if "look_at" in light:
-            _aim(obj, light["look_at"])
+            _aim(obj, light["look_at"], light.get("roll_deg", 0.0))
     elif kind in ("sphere", "plane"):
         # Emitters: Blender lights rather than emissive meshes. Mesh emitters made Cycles 5.0
         # render differently in fresh processes without the light tree (its mesh-light
