@@ -41,7 +41,7 @@ def require_blender() -> None:
 def _shape_params(shape: str) -> dict:
     from specdepth.scene.catalog import SHAPES, Float
 
-    return {k: (v.lo + v.hi) / 2 for k, v in SHAPES[shape].params.items() if isinstance(v, Float)}
+    return {k: (v.lo + v.hi) / 2 if isinstance(v, Float) else v.options[0] for k, v in SHAPES[shape].params.items()}
 
 
 def preview_description(material: dict, shape: str = "uv_sphere", size: int = PREVIEW_SIZE,
