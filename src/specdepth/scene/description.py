@@ -41,6 +41,8 @@ from specdepth.scene import catalog
 from specdepth.scene.catalog import Choice
 
 FORMAT = 1
+#: Height of the table top, world metres (the sampler always puts it at 0).
+TABLE_TOP_Z = 0.0
 MODES = ("tabletop", "material")
 AREA_LIGHT_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")  # Blender area-light outlines
 FINISHES = ("mirror", "glossy", "rough", "any", "transparent")

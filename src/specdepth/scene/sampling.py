@@ -13,13 +13,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from specdepth.colorspace import srgb_to_linear
 from specdepth.errors import InputError
 from specdepth.scene import catalog
-from specdepth.scene.catalog import Choice, Float
-from specdepth.scene.description import FORMAT, validate_description
+from specdepth.scene.catalog import Choice
+from specdepth.scene.description import FORMAT, TABLE_TOP_Z, validate_description
+from specdepth.scene.draws import light_tint, pick, srgb_color, uniform
 from specdepth.scene.presets import fov_deg
 from specdepth.scene.settings import SamplingSettings
+from specdepth.scene.studio import sample_studio_environment
 from specdepth.sensor.color_stream import ColorStreamParams, params_to_json, reference_height_for
 
 GENERATOR_VERSION = "specdepth.scene.sampling/6"
@@ -42,7 +43,6 @@ BRAKE_LINEAR_DAMPING = 0.8
 BRAKE_ANGULAR_DAMPING = 0.99
 SETTLE_EXTENSION = 3
 REST_TOLERANCE_M = 0.0005
-TABLE_TOP_Z = 0.0
 _DIGITS = 6  # micrometres / 1e-6: compact JSON, far below any render's precision
 
 # Sky strength (background multiplier). Tabletop scenes keep the first range. Material scenes
@@ -83,29 +83,8 @@ def _begin(seed: int, index: int, settings: SamplingSettings, sky_strength=SKY_S
     return rng, settings.object_distance_m, half_fov, table, environment
 
 
-def _u(rng: np.random.Generator, lo_hi) -> float:
-    lo, hi = (lo_hi.lo, lo_hi.hi) if isinstance(lo_hi, Float) else lo_hi
-    return float(rng.uniform(lo, hi))
 
 
-def _pick(rng: np.random.Generator, options, weights=None):
-    options = list(options)
-    if weights is not None:
-        p = np.asarray(weights, dtype=float)
-        return options[int(rng.choice(len(options), p=p / p.sum()))]
-    return options[int(rng.integers(len(options)))]
-
-
-def _srgb_color(rng: np.random.Generator, lo: float = 0.0, hi: float = 1.0) -> list[float]:
-    """A colour uniform in sRGB (perceptually even), returned as linear RGB (Blender's space)."""
-    return [float(x) for x in srgb_to_linear(rng.uniform(lo, hi, 3))]
-
-
-def _tint(rng: np.random.Generator) -> list[float]:
-    """A light colour near white (warm to cool), linear RGB, max channel 1."""
-    warm = float(rng.uniform(-1.0, 1.0))  # -1 cool, +1 warm
-    c = np.array([1.0, 1.0 - 0.08 * abs(warm), 1.0]) - 0.25 * np.array([max(-warm, 0), 0, max(warm, 0)])
-    return [float(x) for x in c / c.max()]
 
 
 def _random_quaternion(rng: np.random.Generator) -> list[float]:
@@ -123,24 +102,24 @@ def _sample_params(rng: np.random.Generator, specs: dict) -> dict:
     out = {}
     for name, spec in specs.items():
         if name in catalog.COLOR_PARAMS:
-            out[name] = _srgb_color(rng)
+            out[name] = srgb_color(rng)
         elif isinstance(spec, Choice):
-            out[name] = _pick(rng, spec.options)
+            out[name] = pick(rng, spec.options)
         else:
-            out[name] = _u(rng, spec)
+            out[name] = uniform(rng, spec)
     return out
 
 
 def sample_texture(rng: np.random.Generator, settings: SamplingSettings, scale: tuple[float, float]) -> dict:
     """A texture dict: ``kind``, ``scale`` (repetitions per metre), ``params`` (see catalog)."""
     kinds = catalog.TEXTURE_KINDS
-    kind = _pick(rng, kinds, [catalog.TEXTURE_WEIGHTS[k] for k in kinds])
-    tex = {"kind": kind, "scale": _u(rng, scale)}
+    kind = pick(rng, kinds, [catalog.TEXTURE_WEIGHTS[k] for k in kinds])
+    tex = {"kind": kind, "scale": uniform(rng, scale)}
     if kind == "image":
         if settings.texture_files:
-            tex["params"] = {"source": "file", "image": _pick(rng, settings.texture_files)}
+            tex["params"] = {"source": "file", "image": pick(rng, settings.texture_files)}
         else:
-            tex["params"] = {"source": "skimage", "image": _pick(rng, catalog.skimage_textures_in(settings.split))}
+            tex["params"] = {"source": "skimage", "image": pick(rng, catalog.skimage_textures_in(settings.split))}
     else:
         tex["params"] = _sample_params(rng, catalog.PROCEDURAL[kind])
     return tex
@@ -148,19 +127,19 @@ def sample_texture(rng: np.random.Generator, settings: SamplingSettings, scale: 
 
 def sample_object_material(rng: np.random.Generator, settings: SamplingSettings) -> dict:
     """Principled BSDF values for one tabletop object, from one of the finishes above."""
-    finish = _pick(rng, _FINISHES, list(_FINISHES.values()))
+    finish = pick(rng, _FINISHES, list(_FINISHES.values()))
     if finish == "mirror":
-        metallic, roughness = _u(rng, (0.85, 1.0)), _u(rng, (0.0, 0.08))
+        metallic, roughness = uniform(rng, (0.85, 1.0)), uniform(rng, (0.0, 0.08))
     elif finish == "glossy":
-        metallic = 0.0 if rng.random() < 0.6 else _u(rng, (0.5, 1.0))
-        roughness = _u(rng, (0.05, 0.35))
+        metallic = 0.0 if rng.random() < 0.6 else uniform(rng, (0.5, 1.0))
+        roughness = uniform(rng, (0.05, 0.35))
     elif finish == "rough":
-        metallic = 0.0 if rng.random() < 0.7 else _u(rng, (0.0, 1.0))
-        roughness = _u(rng, (0.6, 1.0))
+        metallic = 0.0 if rng.random() < 0.7 else uniform(rng, (0.0, 1.0))
+        roughness = uniform(rng, (0.6, 1.0))
     else:
-        metallic, roughness = _u(rng, (0.0, 1.0)), _u(rng, (0.0, 1.0))
+        metallic, roughness = uniform(rng, (0.0, 1.0)), uniform(rng, (0.0, 1.0))
     texture = sample_texture(rng, settings, (catalog.TEXTURE_SCALE.lo, catalog.TEXTURE_SCALE.hi))
-    base = _srgb_color(rng, 0.8, 1.0) if texture["kind"] == "image" else _srgb_color(rng)
+    base = srgb_color(rng, 0.8, 1.0) if texture["kind"] == "image" else srgb_color(rng)
     return {"finish": finish, "base_color": base, "metallic": metallic, "roughness": roughness, "texture": texture}
 
 
@@ -178,11 +157,11 @@ def sample_transparent_material(rng: np.random.Generator) -> dict:
     faintly tinted base colour (the transmitted light's tint), no texture."""
     tint = [1.0, 1.0, 1.0]
     if rng.random() < GLASS_TINT_PROBABILITY:
-        t = _u(rng, GLASS_TINT_STRENGTH)
-        tint = [float(1.0 - t * (1.0 - c)) for c in _srgb_color(rng)]
+        t = uniform(rng, GLASS_TINT_STRENGTH)
+        tint = [float(1.0 - t * (1.0 - c)) for c in srgb_color(rng)]
     return {"finish": "transparent", "base_color": tint, "metallic": 0.0,
-            "roughness": _u(rng, GLASS_ROUGHNESS), "transmission": _u(rng, GLASS_TRANSMISSION),
-            "ior": _u(rng, GLASS_IOR), "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
+            "roughness": uniform(rng, GLASS_ROUGHNESS), "transmission": uniform(rng, GLASS_TRANSMISSION),
+            "ior": uniform(rng, GLASS_IOR), "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
 
 
 def sample_table(rng: np.random.Generator, settings: SamplingSettings) -> dict:
@@ -191,13 +170,13 @@ def sample_table(rng: np.random.Generator, settings: SamplingSettings) -> dict:
     glossy = rng.random() < 0.15
     material = {
         "finish": "glossy" if glossy else "rough",
-        "base_color": _srgb_color(rng, 0.8, 1.0) if texture["kind"] == "image" else _srgb_color(rng),
+        "base_color": srgb_color(rng, 0.8, 1.0) if texture["kind"] == "image" else srgb_color(rng),
         "metallic": 0.0,
-        "roughness": _u(rng, (0.05, 0.3) if glossy else (0.35, 1.0)),
+        "roughness": uniform(rng, (0.05, 0.3) if glossy else (0.35, 1.0)),
         "texture": texture,
     }
-    sx, sy = _u(rng, settings.table_size_m), _u(rng, settings.table_size_m)
-    return {"size_m": [sx, sy], "z": TABLE_TOP_Z, "rotation_deg": _u(rng, (0.0, 360.0)), "material": material}
+    sx, sy = uniform(rng, settings.table_size_m), uniform(rng, settings.table_size_m)
+    return {"size_m": [sx, sy], "z": TABLE_TOP_Z, "rotation_deg": uniform(rng, (0.0, 360.0)), "material": material}
 
 
 def sample_environment(rng: np.random.Generator, settings: SamplingSettings,
@@ -208,44 +187,44 @@ def sample_environment(rng: np.random.Generator, settings: SamplingSettings,
     if settings.hdri_files and rng.random() < settings.hdri_probability:
         kind = "hdri"
     else:
-        kind = _pick(rng, ("sky", "studio", "emitters"))
-    rotation = _u(rng, (0.0, 360.0))
+        kind = pick(rng, ("sky", "studio", "emitters"))
+    rotation = uniform(rng, (0.0, 360.0))
     if kind == "hdri":
-        return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.5, 1.5)),
-                "params": {"path": _pick(rng, settings.hdri_files)}}
+        return {"kind": kind, "rotation_deg": rotation, "strength": uniform(rng, (0.5, 1.5)),
+                "params": {"path": pick(rng, settings.hdri_files)}}
     if kind == "sky":
-        return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, sky_strength),
-                "params": {name: _u(rng, spec) for name, spec in catalog.SKY_PARAMS.items()}}
+        return {"kind": kind, "rotation_deg": rotation, "strength": uniform(rng, sky_strength),
+                "params": {name: uniform(rng, spec) for name, spec in catalog.SKY_PARAMS.items()}}
     lights = []
     n = int(rng.integers(2, 5)) if kind == "studio" else int(rng.integers(1, 6))
     for i in range(n):
         # Spread around the table (studio: evenly, with jitter) above and beyond the objects.
-        spread = 2 * math.pi * i / n + _u(rng, (-0.4, 0.4)) if kind == "studio" else _u(rng, (0, 2 * math.pi))
+        spread = 2 * math.pi * i / n + uniform(rng, (-0.4, 0.4)) if kind == "studio" else uniform(rng, (0, 2 * math.pi))
         az = math.radians(rotation) + spread
-        radius, height = _u(rng, (1.2, 2.5)), _u(rng, (0.6, 2.0))
+        radius, height = uniform(rng, (1.2, 2.5)), uniform(rng, (0.6, 2.0))
         light = {"position": [radius * math.cos(az), radius * math.sin(az), TABLE_TOP_Z + height],
-                 "size_m": _u(rng, (0.2, 1.0)), "color": _tint(rng)}
+                 "size_m": uniform(rng, (0.2, 1.0)), "color": light_tint(rng)}
         # Power ranges put a white table's radiance near 0.3-1 (Standard view): irradiance from
         # power P at ~1.8 m is about P / (4 pi r^2) = P / 40 W/m^2, so 2-4 lights of 8-40 W. The
         # first ranges (30-300 W; emission 2-20) gave near-white studio and dark emitter scenes.
         if kind == "studio":  # area lights aimed at the table centre
-            light |= {"type": "area", "look_at": [0.0, 0.0, TABLE_TOP_Z], "power_w": _u(rng, (8.0, 40.0))}
+            light |= {"type": "area", "look_at": [0.0, 0.0, TABLE_TOP_Z], "power_w": uniform(rng, (8.0, 40.0))}
         else:  # emissive objects (visible in reflections, not point-like)
-            light |= {"type": _pick(rng, ("sphere", "plane")), "emission_strength": _u(rng, (4.0, 30.0))}
+            light |= {"type": pick(rng, ("sphere", "plane")), "emission_strength": uniform(rng, (4.0, 30.0))}
         lights.append(light)
-    return {"kind": kind, "rotation_deg": rotation, "strength": _u(rng, (0.0, 0.3)),
-            "params": {"background_color": _srgb_color(rng, 0.2, 0.9), "lights": lights}}
+    return {"kind": kind, "rotation_deg": rotation, "strength": uniform(rng, (0.0, 0.3)),
+            "params": {"background_color": srgb_color(rng, 0.2, 0.9), "lights": lights}}
 
 
 def sample_shape(rng: np.random.Generator, settings: SamplingSettings, vessels_only: bool = False) -> dict:
     """Shape kind of the settings' split (``vessels_only``: of its vessels), its ``dimensions``
     (metres, largest = sampled size) and kind-specific ``shape_params``."""
-    kind = catalog.SHAPES[_pick(rng, catalog.shapes_in(settings.split, vessels_only))]
+    kind = catalog.SHAPES[pick(rng, catalog.shapes_in(settings.split, vessels_only))]
     stretch = rng.uniform(1 - kind.stretch, 1 + kind.stretch, 3)
     dims = np.asarray(kind.base_dims, dtype=float) * stretch
-    dims *= _u(rng, settings.object_size_m) / dims.max()
+    dims *= uniform(rng, settings.object_size_m) / dims.max()
     return {"shape": kind.name, "dimensions": [float(x) for x in dims],
-            "shape_params": {name: _pick(rng, spec.options) if isinstance(spec, Choice) else _u(rng, spec)
+            "shape_params": {name: pick(rng, spec.options) if isinstance(spec, Choice) else uniform(rng, spec)
                              for name, spec in kind.params.items()}}
 
 
@@ -296,8 +275,8 @@ def _finish(d: dict) -> dict:
 
 
 def _orbit(rng, target, distance, settings) -> np.ndarray:
-    az = _u(rng, (0.0, 2 * math.pi))
-    el = math.radians(_u(rng, settings.camera_elevation_deg))
+    az = uniform(rng, (0.0, 2 * math.pi))
+    el = math.radians(uniform(rng, settings.camera_elevation_deg))
     return np.asarray(target) + distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
 
 
@@ -318,17 +297,17 @@ def sample_tabletop(seed: int, index: int, settings: SamplingSettings = Sampling
         else:
             objects.append(sample_shape(rng, settings) | {"material": sample_object_material(rng, settings)})
     for attempt in range(1000):
-        distance = _u(rng, (lo + 0.1, hi - 0.15))
+        distance = uniform(rng, (lo + 0.1, hi - 0.15))
         # Drop disc: small enough to stay in view, objects may roll a little beyond it.
         spawn_r = min(0.15, 0.5 * distance * math.tan(half_fov))
         placed = []  # (x, y, z, bounding radius)
         for obj in objects:
             r = 0.5 * float(np.linalg.norm(obj["dimensions"]))
             for _ in range(30):  # keep bounding spheres apart in x, y when possible
-                rho, phi = spawn_r * math.sqrt(rng.random()), _u(rng, (0.0, 2 * math.pi))
+                rho, phi = spawn_r * math.sqrt(rng.random()), uniform(rng, (0.0, 2 * math.pi))
                 x, y = rho * math.cos(phi), rho * math.sin(phi)
                 if all(math.hypot(x - px, y - py) > r + pr for px, py, _, pr in placed):
-                    z = TABLE_TOP_Z + r + _u(rng, settings.drop_gap_m)
+                    z = TABLE_TOP_Z + r + uniform(rng, settings.drop_gap_m)
                     break
             else:  # crowded: drop it above everything placed so far
                 z = max(pz + pr for _, _, pz, pr in placed) + r + 0.01
@@ -362,220 +341,6 @@ def sample_tabletop(seed: int, index: int, settings: SamplingSettings = Sampling
         "render": _render(settings, _color_stream(settings))})
 
 
-# Material mode's photo studio (environment kind "photo_studio"; settings.material_environment
-# "studio"): softboxes, strips, round lights and paned windows -- Blender area lights, seen in
-# glossy reflections as an HDRI's light sources are -- around and above the object, over a dim
-# backdrop, so that the reflection of a shaped light shows how rough a surface is.
-# - Radiance: a smooth dielectric's mirror image of each key light saturates: radiance x Fresnel
-#   at the reflection's incidence angle = STUDIO_CLIP_MARGIN (a light behind the object, seen
-#   at grazing incidence, needs less radiance than one beside the camera).
-# - Size: at least STUDIO_MIN_SOLID_ANGLE_SR, or the mirror image is sub-pixel at 128 x 128 (a
-#   0.005 sr light on a 30-pixel-radius sphere: half a pixel). Each key light takes a share of
-#   the exposure at the visible normal it lights best, then all are scaled so that no normal
-#   the camera can see gets more than STUDIO_EXPOSURE_W_M2 from everything (backdrop, point
-#   light and fill included): a matte surface of albedo a then stays below a x exposure / pi,
-#   while a rough surface's lobe spreads the key lights' images below saturation. Where the
-#   minimum sizes overexpose, key lights are left out (one saturating highlight shows roughness,
-#   several dim ones do not) until the rest need dimming by no more than STUDIO_MIN_DIMMING.
-# - Place: the object stands upright (turned about z only), so its top and its vertical faces
-#   mirror directions at the camera's elevation: the first key light is, with
-#   STUDIO_TOP_REFLECTION_PROBABILITY, where the camera sees it in the object's top (the
-#   camera's direction mirrored about z; a strip lying along the ring, larger than the others
-#   and jittered in elevation less than its own width, since a flat face mirrors one direction
-#   only), each other one on that ring (strips lying along it) with STUDIO_RING_PROBABILITY --
-#   as product photographers place lights -- or anywhere above; none within
-#   STUDIO_MIN_CAMERA_ANGLE_DEG of the camera, where experiment 2's point light is.
-STUDIO_KEY_LIGHTS = (2, 4)  # inclusive
-STUDIO_KINDS = {"softbox": 0.35, "strip": 0.3, "round": 0.2, "window": 0.15}
-STUDIO_EXPOSURE_W_M2 = (2.0, 3.6)
-STUDIO_CLIP_MARGIN = (1.2, 2.5)
-STUDIO_MIN_SOLID_ANGLE_SR = 0.03  # per window pane
-STUDIO_MAX_SOLID_ANGLE_SR = 0.6
-STUDIO_MIN_DIMMING = 0.8
-STUDIO_MIN_VISIBLE_COSINE = 0.25  # floor of a back light's reach onto the visible side
-STUDIO_DISTANCE_M = (0.6, 2.0)
-STUDIO_ELEVATION_DEG = (10.0, 80.0)
-STUDIO_TOP_REFLECTION_PROBABILITY = 0.7
-STUDIO_TOP_MIN_SOLID_ANGLE_SR = 0.04
-STUDIO_RING_PROBABILITY = 0.6
-STUDIO_MIN_CAMERA_ANGLE_DEG = 45.0
-# A large dim fill panel: broad reflections on metals and dark gloss, never saturating.
-STUDIO_FILL_PROBABILITY = 0.9
-STUDIO_FILL_RADIANCE = (0.2, 0.6)
-STUDIO_FILL_SOLID_ANGLE_SR = (0.2, 0.6)
-STUDIO_BACKGROUND_STRENGTH = (0.04, 0.15)
-_DIELECTRIC_F0 = 0.04  # Principled BSDF's default IOR 1.5
-_WINDOW_PANES = ((2, 1), (1, 2), (2, 2), (3, 2), (2, 3))  # (columns, rows)
-_WINDOW_GAP = 0.08  # mullion width / pane size
-_EXPOSURE_NORMALS = 400  # directions on which the brightest-lit visible normal is searched
-
-
-def _fresnel_dielectric(cos_incidence: float) -> float:
-    """Schlick's reflectance of an IOR 1.5 dielectric at the given incidence cosine."""
-    return _DIELECTRIC_F0 + (1 - _DIELECTRIC_F0) * (1 - cos_incidence) ** 5
-
-
-def _direction(azimuth_rad: float, elevation_rad: float) -> np.ndarray:
-    return np.array([math.cos(elevation_rad) * math.cos(azimuth_rad),
-                     math.cos(elevation_rad) * math.sin(azimuth_rad), math.sin(elevation_rad)])
-
-
-def _visible_normals(to_camera: np.ndarray) -> np.ndarray:
-    """(M, 3) unit normals spread evenly (Fibonacci sphere) over those facing the camera."""
-    i = np.arange(_EXPOSURE_NORMALS) + 0.5
-    z = 1 - 2 * i / _EXPOSURE_NORMALS
-    phi = math.pi * (3 - math.sqrt(5)) * i
-    n = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], axis=1)
-    return n[n @ to_camera >= 0]
-
-
-def _irradiance(normals: np.ndarray, to_lights: np.ndarray, irradiances: np.ndarray) -> np.ndarray:
-    """(M,) irradiance W/m^2 on each normal from lights in directions (K, 3) that give
-    ``irradiances`` (K,) face-on (small-light approximation, no shadows)."""
-    return np.maximum(normals @ to_lights.T, 0.0) @ irradiances
-
-
-def _light_dims(rng: np.random.Generator, kind: str, area_m2: float) -> dict:
-    """Blender area-light ``shape``, ``size_m`` (local x), ``size_y_m`` (local y, up before the
-    roll) and ``roll_deg`` of a light of ``kind`` and emitting area ``area_m2``."""
-    if kind == "strip":
-        shape, aspect, roll = "RECTANGLE", _u(rng, (3.0, 6.0)), _u(rng, (0.0, 180.0))
-    elif kind == "round":
-        shape = _pick(rng, ("DISK", "ELLIPSE"))
-        aspect, roll = (1.0 if shape == "DISK" else _u(rng, (1.2, 2.0))), _u(rng, (0.0, 180.0))
-    else:  # softbox, window pane
-        shape = _pick(rng, ("SQUARE", "RECTANGLE"))
-        aspect, roll = (1.0 if shape == "SQUARE" else _u(rng, (0.6, 1.8))), _u(rng, (-15.0, 15.0))
-    unit = math.pi / 4 if shape in ("DISK", "ELLIPSE") else 1.0  # area / (size x size_y)
-    width = math.sqrt(area_m2 / (unit * aspect))
-    return {"shape": shape, "size_m": width, "size_y_m": width * aspect, "roll_deg": roll % 360.0}
-
-
-def _area_light(position, target, dims: dict, radiance: float, color) -> dict:
-    """One area light aimed at ``target`` whose emitted radiance is ``radiance`` (the pixel
-    value of its mirror image; Blender's P = pi x radiance x area, measured)."""
-    unit = math.pi / 4 if dims["shape"] in ("DISK", "ELLIPSE") else 1.0
-    area = unit * dims["size_m"] * dims["size_y_m"]
-    return {"type": "area", "position": [float(x) for x in position], "look_at": [float(x) for x in target],
-            "power_w": math.pi * radiance * area, "color": color} | dims
-
-
-def _window(rng, centre, target, panes, area_m2: float, radiance: float) -> list[dict]:
-    """A paned window: a (columns, rows) grid of equal rectangles in one plane facing
-    ``target``, ``area_m2`` in all."""
-    cols, rows = panes
-    dims = _light_dims(rng, "window", area_m2 / (cols * rows)) | {"shape": "RECTANGLE", "roll_deg": 0.0}
-    normal = (np.asarray(target) - centre) / np.linalg.norm(np.asarray(target) - centre)
-    right = np.cross(normal, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, normal)
-    step_x, step_y = dims["size_m"] * (1 + _WINDOW_GAP), dims["size_y_m"] * (1 + _WINDOW_GAP)
-    # keep the lowest pane above the table
-    centre = centre + [0.0, 0.0, max(0.0, TABLE_TOP_Z + 0.02 + rows * step_y / 2 * up[2] - centre[2])]
-    color = _tint(rng)
-    return [_area_light(centre + (c - (cols - 1) / 2) * step_x * right + (r - (rows - 1) / 2) * step_y * up,
-                        target, dims, radiance, color)
-            for r in range(rows) for c in range(cols)]
-
-
-def _key_directions(rng, n: int, to_camera: np.ndarray) -> tuple[list[np.ndarray], bool, list[bool]]:
-    """(unit directions object -> key light, whether the first is the top reflection's, which
-    are on the mirror ring): spread evenly around (jittered), none within
-    STUDIO_MIN_CAMERA_ANGLE_DEG of the camera (turned half way round instead), the first maybe
-    where the camera sees it mirrored in upward faces."""
-    cam_az, cam_el = math.atan2(to_camera[1], to_camera[0]), math.asin(float(to_camera[2]))
-    top = rng.random() < STUDIO_TOP_REFLECTION_PROBABILITY
-    az0 = _u(rng, (0.0, 2 * math.pi))
-    out, ring = [], [top] + [False] * (n - 1)
-    for i in range(n):
-        if i == 0 and top:
-            az = cam_az + math.pi + _u(rng, (-0.1, 0.1))
-            el = float(np.clip(cam_el + _u(rng, (-0.03, 0.03)), *np.radians(STUDIO_ELEVATION_DEG)))
-        else:
-            az = az0 + 2 * math.pi * i / n + _u(rng, (-0.5, 0.5))
-            ring[i] = rng.random() < STUDIO_RING_PROBABILITY
-            el = (float(np.clip(cam_el + _u(rng, (-0.1, 0.1)), *np.radians(STUDIO_ELEVATION_DEG))) if ring[i]
-                  else math.radians(_u(rng, STUDIO_ELEVATION_DEG)))
-            if float(_direction(az, el) @ to_camera) > math.cos(math.radians(STUDIO_MIN_CAMERA_ANGLE_DEG)):
-                az += math.pi
-        out.append(_direction(az, el))
-    return out, top, ring
-
-
-def _visible_cosine(to_light: np.ndarray, to_camera: np.ndarray) -> float:
-    """Largest n . l over the normals n the camera sees (n . c >= 0), unit vectors l, c."""
-    c = float(to_light @ to_camera)
-    return 1.0 if c >= 0 else max(math.sqrt(1 - c * c), STUDIO_MIN_VISIBLE_COSINE)
-
-
-def sample_studio_environment(rng: np.random.Generator, target, camera_position, lights=()) -> dict:
-    """Material mode's photo studio around the object at ``target`` (world, metres) seen from
-    ``camera_position``: 2-4 key lights (softbox, strip, round, window), maybe a fill panel, a
-    dim backdrop; the scene's other ``lights`` (the point light) count in its exposure.
-    Environment kind ``photo_studio``; its lights in ``params.lights``."""
-    target = np.asarray(target, dtype=float)
-    to_camera = np.asarray(camera_position, dtype=float) - target
-    to_camera /= np.linalg.norm(to_camera)
-    normals = _visible_normals(to_camera)
-    backdrop, backdrop_color = _u(rng, STUDIO_BACKGROUND_STRENGTH), _srgb_color(rng, 0.2, 0.9)
-    # irradiance from what is not sized here: the backdrop (uniform above the table plane) ...
-    fixed = math.pi * backdrop * max(backdrop_color) * (1 + normals[:, 2]) / 2
-    for light in lights:  # ... point lights (E = P / (4 pi d^2)) ...
-        v = np.asarray(light["position"], dtype=float) - target
-        d = float(np.linalg.norm(v))
-        fixed += _irradiance(normals, (v / d)[None], np.array([light["power_w"] / (4 * math.pi * d * d)]))
-    fill = None  # ... and the fill
-    if rng.random() < STUDIO_FILL_PROBABILITY:
-        fill = (_direction(_u(rng, (0.0, 2 * math.pi)), math.radians(_u(rng, STUDIO_ELEVATION_DEG))),
-                _u(rng, STUDIO_FILL_RADIANCE), _u(rng, STUDIO_FILL_SOLID_ANGLE_SR))
-        fixed += _irradiance(normals, fill[0][None], np.array([fill[1] * fill[2]]))
-    n = int(rng.integers(STUDIO_KEY_LIGHTS[0], STUDIO_KEY_LIGHTS[1] + 1))
-    directions, top, ring = _key_directions(rng, n, to_camera)
-    kinds = [_pick(rng, STUDIO_KINDS, list(STUDIO_KINDS.values())) for _ in range(n)]
-    if top:  # a band across the top face rather than a patch filling it (white, and edgeless)
-        kinds[0] = "strip"
-    panes = [_pick(rng, _WINDOW_PANES) if k == "window" else (1, 1) for k in kinds]
-    radiance = np.array([_u(rng, STUDIO_CLIP_MARGIN) / _fresnel_dielectric(math.sqrt((1 + float(d @ to_camera)) / 2))
-                         for d in directions])  # cos of the incidence angle: half the angle l, c
-    # Sizes (see above): the key lights get at least half the exposure, however bright the
-    # point light; a back light reaches the visible side only at grazing angles, so it may be
-    # larger.
-    exposure = _u(rng, STUDIO_EXPOSURE_W_M2)
-    room = exposure - np.minimum(fixed, 0.5 * exposure)
-    shares = rng.uniform(0.3, 1.0, n)
-    reach = np.array([_visible_cosine(d, to_camera) for d in directions])
-    solid = float(np.min(room)) * shares / shares.sum() / (radiance * reach)
-
-    def headroom(irradiance_face_on):  # largest factor on the key lights that keeps the exposure
-        return float(np.min(room / np.maximum(_irradiance(normals, np.array(directions), irradiance_face_on), 1e-9)))
-
-    smallest = STUDIO_MIN_SOLID_ANGLE_SR * np.array([c * r for c, r in panes])
-    if top:
-        smallest[0] = max(smallest[0], STUDIO_TOP_MIN_SOLID_ANGLE_SR)
-    solid = np.clip(min(1.0, headroom(radiance * solid)) * solid, smallest, STUDIO_MAX_SOLID_ANGLE_SR)
-    while len(directions) > 1 and headroom(radiance * solid) < STUDIO_MIN_DIMMING:
-        directions, kinds, panes, radiance, solid, ring = (x[:-1] for x in (directions, kinds, panes, radiance, solid,
-                                                                            ring))
-    radiance = radiance * min(1.0, headroom(radiance * solid))
-    env_lights = []
-    for direction, kind, pane, r, s, on_ring in zip(directions, kinds, panes, radiance, solid, ring):
-        distance = _u(rng, STUDIO_DISTANCE_M)
-        centre, area = target + distance * direction, float(s) * distance ** 2
-        if kind == "window":
-            env_lights += _window(rng, centre, target, pane, area, float(r))
-        else:
-            dims = _light_dims(rng, kind, area)
-            if on_ring and kind == "strip":  # lying along the ring
-                dims["roll_deg"] = 90.0 + _u(rng, (-15.0, 15.0))
-            env_lights.append(_area_light(centre, target, dims, float(r), _tint(rng)))
-    if fill is not None:
-        distance = _u(rng, STUDIO_DISTANCE_M)
-        env_lights.append(_area_light(target + distance * fill[0], target,
-                                      _light_dims(rng, "softbox", fill[2] * distance ** 2), fill[1], _tint(rng)))
-    return {"kind": "photo_studio", "rotation_deg": 0.0, "strength": backdrop,
-            "params": {"background_color": backdrop_color, "lights": env_lights}}
-
-
 def sample_material_scene(seed: int, index: int, settings: SamplingSettings = SamplingSettings()) -> dict:
     """One object at rest on a textured plane under a random environment (thesis IV.2): random
     linear-RGB base colour, metallic (0 when ``settings.material_metallic`` is False) and
@@ -590,29 +355,29 @@ def sample_material_scene(seed: int, index: int, settings: SamplingSettings = Sa
     obj["material"] = {
         "finish": "any",
         "base_color": [float(c) for c in rng.uniform(0.0, 1.0, 3)],  # the network's RGB target
-        "metallic": _u(rng, (0.0, 1.0)) if settings.material_metallic else 0.0,
-        "roughness": _u(rng, (0.0, 1.0)),
+        "metallic": uniform(rng, (0.0, 1.0)) if settings.material_metallic else 0.0,
+        "roughness": uniform(rng, (0.0, 1.0)),
         "texture": {"kind": "plain", "scale": 1.0, "params": {}},
     }
     centre = [0.0, 0.0, TABLE_TOP_Z + obj["dimensions"][2] / 2]
     obj |= {"pass_index": 1, "position": centre,
-            "rotation_quat_wxyz": _yaw_quaternion(_u(rng, (0.0, 2 * math.pi))), "dynamic": False}
+            "rotation_quat_wxyz": _yaw_quaternion(uniform(rng, (0.0, 2 * math.pi))), "dynamic": False}
     # Distance so the object fills a good part of the view, clamped to the distance range.
     fit = 0.5 * size / math.tan(half_fov)
     near, far = lo + size / 2, hi - size / 2
     d_lo = min(max(near, 1.3 * fit), far)
-    distance = _u(rng, (d_lo, min(max(d_lo, 3.0 * fit), far)))
+    distance = uniform(rng, (d_lo, min(max(d_lo, 3.0 * fit), far)))
     cam = _orbit(rng, centre, distance, settings)
     lights = []
     if rng.random() < settings.point_light_probability:
         offset = rng.normal(size=3)
-        offset *= _u(rng, (0.05, 0.3)) / np.linalg.norm(offset)
+        offset *= uniform(rng, (0.05, 0.3)) / np.linalg.norm(offset)
         pos = cam + offset
         pos[2] = max(pos[2], TABLE_TOP_Z + 0.05)  # never under the table
         to_object_m = float(np.linalg.norm(pos - np.asarray(centre)))
-        power_w = _u(rng, POINT_LIGHT_IRRADIANCE_W_M2) * 4 * math.pi * to_object_m ** 2
+        power_w = uniform(rng, POINT_LIGHT_IRRADIANCE_W_M2) * 4 * math.pi * to_object_m ** 2
         lights.append({"type": "point", "position": [float(x) for x in pos],
-                       "power_w": power_w, "radius_m": _u(rng, (0.005, 0.05)), "color": _tint(rng)})
+                       "power_w": power_w, "radius_m": uniform(rng, (0.005, 0.05)), "color": light_tint(rng)})
     if settings.material_environment == "studio" and environment["kind"] != "hdri":  # user HDRIs stay
         environment = sample_studio_environment(rng, centre, cam, lights)
     return _finish(_header(seed, index, "material", settings) | {

@@ -10,7 +10,7 @@ import pytest
 
 from specdepth.errors import InputError
 from specdepth.scene import SamplingSettings, sample_material_scene, sample_tabletop
-from specdepth.scene import sampling as S
+from specdepth.scene import studio as S
 from specdepth.scene.description import AREA_LIGHT_SHAPES, description_to_json, validate_description
 from specdepth.scene.presets import custom
 
