@@ -157,7 +157,8 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
                                                             SamplingSettings().point_light_probability),
                             transparent_fraction=transparent,
                             material_environment=getattr(args, "material_environment",
-                                                         SamplingSettings().material_environment))
+                                                         SamplingSettings().material_environment),
+                            color_stream=not getattr(args, "clean_color", False))
 
 
 # ---------------------------------------------------------------------------------------------
