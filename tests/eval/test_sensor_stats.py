@@ -200,6 +200,22 @@ def _load_benchmark():
     return module
 
 
+def _fake_sample(folder, k, materials):
+    """A sample folder of a tilted table (0.6 m, 0.2 rad) with two 10x10 px objects (ids 1, 2)
+    of ``materials``: (folder, truth depth, mask); raw depth is the caller's."""
+    folder.mkdir(parents=True)
+    truth = _tilted_plane(k, 0.6, 0.2).astype(np.float32)
+    mask = np.zeros(truth.shape, np.uint8)
+    mask[10:20, 10:20], mask[30:40, 30:40] = 1, 2
+    write_depth_exr(folder / "depth.exr", truth)
+    cv2.imwrite(str(folder / "mask.png"), mask)
+    (folder / "camera.json").write_text(json.dumps({"intrinsics": k.to_dict()}))
+    scene = {"camera": {"preset": "custom"},
+             "objects": [{"pass_index": j + 1, "material": m} for j, m in enumerate(materials)]}
+    (folder / "scene.json").write_text(json.dumps(scene))
+    return folder, truth, mask
+
+
 def test_benchmark_sim_column(tmp_path, capsys):
     """A fake simulated dataset (truth + 5 % dropout + noise, made here): shiny objects from
     scene.json, a sample without raw_depth.png skipped with a note, missing real data noted."""
@@ -207,18 +223,8 @@ def test_benchmark_sim_column(tmp_path, capsys):
     sim = tmp_path / "sim"
     k = Intrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
     for i in range(3):
-        folder = sim / f"{i:06d}"
-        folder.mkdir(parents=True)
-        truth = _tilted_plane(k, 0.6, 0.2).astype(np.float32)
-        mask = np.zeros(truth.shape, np.uint8)
-        mask[10:20, 10:20], mask[30:40, 30:40] = 1, 2
-        write_depth_exr(folder / "depth.exr", truth)
-        cv2.imwrite(str(folder / "mask.png"), mask)
-        (folder / "camera.json").write_text(json.dumps({"intrinsics": k.to_dict()}))
-        materials = [{"roughness": 0.5, "metallic": 0.0}, {"roughness": 0.05, "metallic": 0.9}]
-        scene = {"camera": {"preset": "custom"},
-                 "objects": [{"pass_index": j + 1, "material": m} for j, m in enumerate(materials)]}
-        (folder / "scene.json").write_text(json.dumps(scene))
+        folder, truth, mask = _fake_sample(sim / f"{i:06d}", k, [{"roughness": 0.5, "metallic": 0.0},
+                                                                 {"roughness": 0.05, "metallic": 0.9}])
         if i < 2:
             raw = truth + rng.normal(0, 0.001, truth.shape)
             raw[rng.random(truth.shape) < 0.05] = 0
@@ -244,22 +250,12 @@ def test_benchmark_transparent_and_matte_rows(tmp_path, capsys):
     k = Intrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
     materials = [{"roughness": 0.8, "metallic": 0.0},
                  {"roughness": 0.05, "metallic": 0.0, "transmission": 0.95, "ior": 1.5}]
-    scene = {"camera": {"preset": "custom"},
-             "objects": [{"pass_index": j + 1, "material": m} for j, m in enumerate(materials)]}
     for i in range(2):
-        folder = sim / f"{i:06d}"
-        folder.mkdir(parents=True)
-        truth = _tilted_plane(k, 0.6, 0.2).astype(np.float32)
-        mask = np.zeros(truth.shape, np.uint8)
-        mask[10:20, 10:20], mask[30:40, 30:40] = 1, 2
+        folder, truth, mask = _fake_sample(sim / f"{i:06d}", k, materials)
         raw = truth.copy()
         raw[30:35, 30:40] = 0
         raw[35:38, 30:40] += 0.05
-        write_depth_exr(folder / "depth.exr", truth)
         write_depth_png(folder / "raw_depth.png", raw)
-        cv2.imwrite(str(folder / "mask.png"), mask)
-        (folder / "camera.json").write_text(json.dumps({"intrinsics": k.to_dict()}))
-        (folder / "scene.json").write_text(json.dumps(scene))
         if i == 0:
             classes = np.select([mask == 1, mask == 2], [1, 3], 0).astype(np.uint8)  # diffuse, transparent
             cv2.imwrite(str(folder / "material_class.png"), classes)
