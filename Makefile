@@ -1,11 +1,12 @@
-# Two entry points: `make demo` and `make test`. Both create .venv when needed and are idempotent.
+# Two entry points: `make demo` and `make test` (CI's command; `make test-fast` leaves out the tests
+# marked blender, ray, torch or slow). All create .venv when needed and are idempotent.
 PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 DEMO_OUT ?= demo_output
 
-.PHONY: demo test venv system-deps benchmark clean
+.PHONY: demo test test-fast venv system-deps benchmark clean
 
 venv: $(STAMP)
 
@@ -18,6 +19,7 @@ $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[all]"
+	$(PY) -m specdepth.depth._kernels
 	@touch $(STAMP)
 
 demo: $(STAMP)
@@ -25,6 +27,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# markers: pyproject.toml, set by tests/conftest.py
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not blender and not ray and not torch and not slow"
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/solver.py

@@ -48,7 +48,7 @@ from specdepth.eval.color_stats import (  # noqa: E402
     noise_by_brightness,
 )
 from specdepth.io import read_color  # noqa: E402
-from specdepth.jsonfile import read_json, write_json  # noqa: E402
+from specdepth.io.jsonfile import read_json, write_json  # noqa: E402
 from specdepth.sensor.color_stream import ColorStreamParams, apply_color_stream, color_stream_rng  # noqa: E402
 
 

@@ -49,10 +49,11 @@ def main(argv=None) -> None:
     import_s = time.perf_counter() - t_import
     from specdepth.scene import SamplingSettings, custom, sample_tabletop
     from specdepth.scene.blender import build as build_mod
+    from specdepth.scene.blender import cycles as cycles_mod
     from specdepth.scene.blender import render as render_mod
 
     if args.threads is not None:
-        render_mod.THREADS = args.threads
+        cycles_mod.THREADS = args.threads
     acc: dict[str, float] = {}
 
     def timed(name, fn):
@@ -96,7 +97,7 @@ def main(argv=None) -> None:
         return statistics.mean(v), statistics.median(v)
 
     print(f"{args.n} tabletop samples, {args.size}x{args.size}, {args.samples} spp, "
-          f"denoise {'off' if args.no_denoise else 'on'}, threads {render_mod.THREADS}, sensor {args.sensor}, "
+          f"denoise {'off' if args.no_denoise else 'on'}, threads {cycles_mod.THREADS}, sensor {args.sensor}, "
           f"transparent fraction {settings.transparent_fraction:.2f}; "
           f"import bpy {import_s:.2f} s (not counted); objects per sample "
           f"{min(r['objects'] for r in rows)}-{max(r['objects'] for r in rows)}; "

@@ -40,7 +40,7 @@ def _cpu() -> float:
 
 
 def time_inference(weights: Path, threads: int, repeats: int = 20) -> dict:
-    from specdepth.nets.material import MaterialPredictor
+    from specdepth.nets.material_predict import MaterialPredictor
 
     rng = np.random.default_rng(0)
     photo = rng.integers(0, 256, (720, 1280, 3), dtype=np.uint8)
@@ -91,10 +91,11 @@ def _with_material(description: dict, values: dict) -> dict:
 
 
 def rerender_check(weights: Path, data: Path, n: int, threads: int, mean_from: Path | None, sheet: Path | None) -> dict:
-    from specdepth.jsonfile import read_json
-    from specdepth.material.metrics import truth_vector
+    from specdepth.io.jsonfile import read_json
+    from specdepth.metrics.material import truth_vector
     from specdepth.material.preview import render_description
-    from specdepth.nets.material import MaterialPredictor, find_material_samples, read_material_sample
+    from specdepth.nets.material import find_material_samples, read_material_sample
+    from specdepth.nets.material_predict import MaterialPredictor
 
     predictor = MaterialPredictor(weights, threads=threads)
     mean_values = None
@@ -169,7 +170,7 @@ def main(argv=None) -> int:
               + (f", mean material {r['psnr_mean_material_mean']:.2f} dB" if "psnr_mean_material_mean" in r else ""))
     report["load_after"] = os.getloadavg()
     if args.json is not None:
-        from specdepth.jsonfile import write_json
+        from specdepth.io.jsonfile import write_json
 
         write_json(args.json, report)
     return 0

@@ -7,7 +7,7 @@
   pixels (the true mask), through a per-channel linear fit (least squares with an intercept,
   fitted on the training set, clipped to [0, 1]); metallic and roughness the training means.
 
-Metrics are :func:`specdepth.material.metrics.material_metrics` (MSE over outputs and samples,
+Metrics are :func:`specdepth.metrics.material.material_metrics` (MSE over outputs and samples,
 MAE per parameter), the definitions ``eval-nets --task material`` reports for the networks.
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from specdepth.colorspace import srgb_to_linear
-from specdepth.material.metrics import PARAMETERS, material_metrics, truth_vector
+from specdepth.metrics.material import PARAMETERS, material_metrics, truth_vector
 from specdepth.nets.material import find_material_samples, read_material_sample
 
 

@@ -62,7 +62,7 @@ def _times_ms(fn, repeats: int, warmup: int = 2) -> tuple[float, float]:
 
 def _weights(folder: Path, task: str, encoder: str, joint_decoder: str) -> Path:
     """Random-weight files of a network (.safetensors + card), as the training run writes them."""
-    from specdepth.nets.card import save_weights
+    from specdepth.nets.models import save_weights
     from specdepth.nets.config import IMAGENET_MEAN, IMAGENET_STD
     from specdepth.nets.models import build_model
 

@@ -35,9 +35,9 @@ def parse_sizes(text: str) -> list[tuple[int, int]]:
 
 def load_frames(data: Path | None, count: int):
     """[(colour uint8 (H, W, 3), raw depth (H, W) m, intrinsics)] at the data's own size."""
-    from specdepth.camera import load_intrinsics
+    from specdepth.io.intrinsics import load_intrinsics
     from specdepth.io import read_color, read_depth
-    from specdepth.synthetic import make_tabletop_scene
+    from specdepth.scene.analytic import make_tabletop_scene
 
     if data is None:
         scene = make_tabletop_scene(424, 240, 3)

@@ -2,8 +2,11 @@
 pair against the sample's own colour render.
 
     python benchmarks/sensor.py [-n 3] [--camera d435_848x480] [--samples 16] [--repeats 10]
+    python benchmarks/sensor.py --analytic [--camera d435_848x480] [--repeats 10]
 
-Renders N tabletop samples (seed 0, index 0..N-1) of the camera preset in one process and prints
+--analytic needs no Blender: it times the rule level alone on a ray-cast scene (a table and
+three spheres: mirror, satin, matte; target 0.2 s per frame at 848x480 on a quiet machine).
+Otherwise it renders N tabletop samples (seed 0, index 0..N-1) of the camera preset in one process and prints
 Markdown tables:
 - rules: wall-seconds of :func:`specdepth.sensor.rules.simulate_rules` per frame (median of
   ``--repeats`` calls on each sample; the first call, which loads the compiled kernels, is not
@@ -23,6 +26,80 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
+# (centre m, radius m, (metallic, roughness)) on the table z = 0, seen from (0, -0.4, 0.35)
+SPHERES = (((0.0, 0.0, 0.04), 0.04, (1.0, 0.03)), ((0.08, 0.03, 0.03), 0.03, (0.0, 0.2)),
+           ((-0.08, 0.02, 0.03), 0.03, (0.0, 0.9)))
+
+
+def _material(metallic: float, roughness: float) -> dict:
+    return {"finish": "any", "base_color": [0.5, 0.5, 0.5], "metallic": metallic, "roughness": roughness,
+            "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
+
+
+def analytic_sample(camera: str, eye=(0.0, -0.4, 0.35), target=(0.0, 0.0, 0.02), table_m=3.0) -> dict:
+    """A read_sample-like dict of SPHERES on a matte table, ray cast at the camera preset."""
+    from specdepth.scene import preset
+
+    k = preset(camera)
+    o, z = np.asarray(eye, float), np.asarray(target, float) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    r = np.stack([x, np.cross(z, x), z])  # camera from world
+    w2c = np.eye(4)
+    w2c[:3, :3], w2c[:3, 3] = r, -r @ o
+    rays = k.rays()
+    d = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+    dw = d @ r  # world directions
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -o[2] / dw[..., 2]
+    hit = (t > 0) & np.isfinite(t)
+    p = o + dw * np.where(hit, t, 0)[..., None]
+    hit &= (np.abs(p[..., 0]) <= table_m / 2) & (np.abs(p[..., 1]) <= table_m / 2)
+    best, nw, ids, objects = np.where(hit, t, np.inf), np.zeros(k.shape + (3,)), np.zeros(k.shape, np.uint8), []
+    nw[hit] = [0.0, 0.0, 1.0]
+    for i, (c, radius, mat) in enumerate(SPHERES, start=1):
+        oc = o - np.asarray(c, float)
+        b = dw @ oc
+        disc = b * b - (oc @ oc - radius * radius)
+        ts = -b - np.sqrt(np.maximum(disc, 0.0))
+        h = (disc > 0) & (ts > 0) & (ts < best)
+        best, ids[h] = np.where(h, ts, best), i
+        nw[h] = (oc + dw[h] * ts[h, None]) / radius
+        objects.append({"pass_index": i, "shape": "uv_sphere", "material": _material(*mat)})
+    has = np.isfinite(best)
+    normals = (nw @ r.T).astype(np.float32)  # camera frame
+    normals[~has] = [0.0, 0.0, -1.0]
+    return {"depth": np.where(has, best * d[..., 2], 0.0).astype(np.float32), "normals": normals, "mask": ids,
+            "color": np.full(k.shape + (3,), 110, np.uint8),
+            "camera": {"intrinsics": k.to_dict(), "world_to_camera": w2c.tolist()},
+            "scene": {"seed": 7, "index": 0, "camera": {"preset": camera, "intrinsics": k.to_dict()},
+                      "table": {"z": 0.0, "size_m": [table_m, table_m], "rotation_deg": 0.0,
+                                "material": _material(0.0, 0.8)},
+                      "objects": objects}}
+
+
+def analytic(camera: str, repeats: int) -> None:
+    from specdepth.sensor.rules import simulate_rules
+
+    sample = analytic_sample(camera)
+    t = time.perf_counter()
+    out = simulate_rules(sample)
+    first = time.perf_counter() - t  # loads (or compiles) the numba kernels
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        simulate_rules(sample)
+        times.append(time.perf_counter() - t)
+    h, w = out.shape
+    print(f"rule level on the analytic scene (table + {len(SPHERES)} spheres), {camera} ({w}x{h}), "
+          f"valid {(out > 0).mean():.3f}\n")
+    print("| wall-s per frame | first call | median | min | max |")
+    print("|---|---|---|---|---|")
+    print(f"| {repeats} calls | {first:.3f} | {statistics.median(times):.3f} | {min(times):.3f} | {max(times):.3f} |")
+
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -30,11 +107,14 @@ def main(argv=None) -> None:
     ap.add_argument("--camera", default="d435_848x480")
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--analytic", action="store_true", help="the rule level alone on a ray-cast scene, no Blender")
     args = ap.parse_args(argv)
+    if args.analytic:
+        return analytic(args.camera, args.repeats)
 
     import bpy  # noqa: F401 - paid once, not counted
 
-    from specdepth.camera.intrinsics import intrinsics_from_dict
+    from specdepth.io.intrinsics import intrinsics_from_dict
     from specdepth.scene import SamplingSettings, sample_tabletop
     from specdepth.scene.blender.ir import render_ir_pair
     from specdepth.scene.blender.render import render_passes, render_sample

@@ -3,9 +3,10 @@
     python benchmarks/sensor_calibration.py [--realdata DIR] [--sim DIR[:LABEL]]... [--analytic N]
                                             [--json OUT] [--quick] [--edge-px PX] [--window PX]
 
-Prints a Markdown table: one row per statistic (:mod:`specdepth.eval.sensor_stats`), one column
-per dataset. Statistics are means over a dataset's frames; noise bins are pooled over frames,
-weighted by window count (:func:`aggregate_reports`). Columns:
+Prints a Markdown table: one row per statistic (:mod:`specdepth.metrics.raw_depth`,
+:mod:`specdepth.eval.sensor_stats`), one column per dataset. Statistics are means over a
+dataset's frames; noise bins are pooled over frames, weighted by window count
+(:func:`aggregate_reports`). Columns:
 
 - ``cleargrasp_d435`` (real; ``REALDATA/cleargrasp_d435``): raw = ``N-transparent-depth-img.exr``,
   truth = ``N-opaque-depth-img.exr`` (the same scene with painted copies of the glasses: itself a
@@ -24,12 +25,12 @@ weighted by window count (:func:`aggregate_reports`). Columns:
   (uint16 mm, the simulator's output), ``depth.exr`` (truth), ``mask.png`` (instance ids),
   ``camera.json``, ``scene.json``; samples without ``raw_depth.png`` are skipped (with a note).
   Objects = mask > 0; shiny = objects whose material has roughness <= 0.1 and metallic >= 0.8.
-  Transparent = ``material_class.png`` == TRANSPARENT (:mod:`specdepth.scene.material_class`;
+  Transparent = ``material_class.png`` == TRANSPARENT (:mod:`specdepth.truth`;
   from the mask and ``scene.json`` for a dataset without the file); matte objects = objects
   with roughness >= 0.6, metallic <= 0.2 that are not transparent, each object's mask eroded by
   3 px. Noise model fx: the IR imagers' (:func:`specdepth.sensor.ir_intrinsics` of the camera preset).
-- ``--analytic N``: N scenes of the numpy ray-cast simulator (:mod:`specdepth.synthetic.analytic`,
-  424x240, seeds 0..N-1); shiny = its specular mask.
+- ``--analytic N``: N scenes of the numpy ray-cast simulator (:mod:`specdepth.scene.analytic`,
+  raw depth by the rules level, 424x240, seeds 0..N-1); shiny = its specular mask.
 
 A missing real folder skips its column with a note. ``--quick`` uses fewer frames (2 ClearGrasp,
 3 UCN, 8 sim samples). ``--edge-px`` is the edge band's half-width at 640 px image width, scaled
@@ -54,15 +55,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))  # run from a checkout without installing
 
 from specdepth.camera import Intrinsics  # noqa: E402
-from specdepth.camera.intrinsics import intrinsics_from_dict  # noqa: E402
+from specdepth.io.intrinsics import intrinsics_from_dict  # noqa: E402
 from specdepth.errors import InputError  # noqa: E402
-from specdepth.eval.sensor_stats import (NOISE_BINS_M, aggregate_reports, error_stats, sensor_report,  # noqa: E402
-                                          valid_fraction)
-from specdepth.jsonfile import json_safe  # noqa: E402
-from specdepth.scene.material_class import TRANSPARENT, class_map  # noqa: E402
+from specdepth.eval.sensor_stats import NOISE_BINS_M, aggregate_reports, sensor_report  # noqa: E402
+from specdepth.metrics.raw_depth import error_stats, valid_fraction  # noqa: E402
+from specdepth.io.jsonfile import json_safe  # noqa: E402
+from specdepth.truth import TRANSPARENT, class_map  # noqa: E402
 from specdepth.io import read_depth, read_exr  # noqa: E402
 from specdepth.io.depth import validate_depth  # noqa: E402
-from specdepth.jsonfile import read_json, write_json  # noqa: E402
+from specdepth.io.jsonfile import read_json, write_json  # noqa: E402
 
 SHINY_MAX_ROUGHNESS = 0.1
 SHINY_MIN_METALLIC = 0.8
@@ -211,7 +212,7 @@ def load_sim(folder: Path, quick: bool) -> tuple[list, list]:
 
 
 def load_analytic(n: int, quick: bool) -> tuple[list, list]:
-    from specdepth.synthetic.analytic import make_tabletop_scene
+    from specdepth.scene.analytic import make_tabletop_scene
 
     frames = []
     for seed in range(min(n, 8) if quick else n):

@@ -45,7 +45,7 @@ def child(case_dir: Path, method: str, repeats: int) -> None:
 
     from specdepth.camera import Intrinsics
     from specdepth.depth.complete import complete_depth
-    from specdepth.synthetic import make_solver_case
+    from specdepth.scene.analytic import make_solver_case
 
     warm = make_solver_case("holes", 48, 32, 0)  # loads the compiled kernels from the cache
     complete_depth(warm.depth_observed, warm.normals, warm.boundary, warm.intrinsics, method=method)
@@ -70,7 +70,7 @@ def child(case_dir: Path, method: str, repeats: int) -> None:
 
 
 def write_cases(case_dir: Path, width: int, height: int, seed: int) -> dict:
-    from specdepth.synthetic import make_solver_case
+    from specdepth.scene.analytic import make_solver_case
 
     truths = {}
     for kind in KINDS:

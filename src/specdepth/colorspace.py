@@ -20,3 +20,8 @@ def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
     """Linear values -> sRGB-encoded values in [0, 1] (clipped first; float64 array)."""
     x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def linear_to_srgb8(linear: np.ndarray) -> np.ndarray:
+    """Linear values -> 8-bit sRGB code values (:func:`linear_to_srgb`, times 255, rounded; uint8)."""
+    return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)

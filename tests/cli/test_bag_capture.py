@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from specdepth.camera import save_intrinsics
+from specdepth.io.intrinsics import save_intrinsics
 from specdepth.cli.main import main
 from specdepth.io import read_color, read_depth, write_color
 from specdepth.pipeline.outputs import OUTPUT_FILES
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
 REALDATA = Path(__file__).resolve().parents[2].parent / "shared" / "realdata"
 D435_BAG = REALDATA / "librealsense_d435_bag" / "single_depth_color_640x480.bag"
@@ -106,7 +106,7 @@ def long_bag(tmp_path_factory, scene, record_realsense) -> Path:
 
 def test_capture_through_the_camera_pipeline_then_batch(tmp_path, long_bag, capfd):
     frames = tmp_path / "captured"
-    assert main(["capture", "--from-bag", str(long_bag), "--frames", "2", "--warmup-frames", "0",
+    assert main(["capture", "--from-bag", str(long_bag), "--count", "2", "--warmup-frames", "0",
                  "-o", str(frames)]) == 0
     captured = read_report(frames / "capture.json")
     assert len(captured["frames"]) == 2
@@ -114,14 +114,14 @@ def test_capture_through_the_camera_pipeline_then_batch(tmp_path, long_bag, capf
     assert {p.name for p in first.iterdir()} == {"color.png", "depth_raw.png", "intrinsics.json"}
 
     out = tmp_path / "batch"
-    assert main(["complete", "--frames", str(frames), "-o", str(out)]) == 0
+    assert main(["complete", "--data", str(frames), "-o", str(out)]) == 0
     summary = read_report(out / "summary.json")
     assert summary["frames"] == [f["folder"] for f in captured["frames"]]
     assert summary["mean_coverage"]["completed"] > summary["mean_coverage"]["raw"]
     report = out / summary["frames"][0] / "report.json"
     written = report.stat().st_mtime_ns
     capfd.readouterr()
-    assert main(["complete", "--frames", str(frames), "-o", str(out)]) == 0  # a rerun skips finished frames
+    assert main(["complete", "--data", str(frames), "-o", str(out)]) == 0  # a rerun skips finished frames
     assert "2 already done" in " ".join(capfd.readouterr().err.split())  # rich wraps lines
     assert report.stat().st_mtime_ns == written
 
@@ -167,9 +167,9 @@ def test_bag_without_colour_and_not_a_bag(tmp_path, record_realsense, capfd):
 
 
 def test_mixed_inputs_and_missing_frames_folder(tmp_path, bag, capfd):
-    for argv, says in ((["--bag", str(bag), "--frames", str(tmp_path)], "give one input"),
-                       (["--frames", str(tmp_path / "none")], "not a folder"),
-                       (["--frames", str(tmp_path)], "no frame folders"),
+    for argv, says in ((["--bag", str(bag), "--data", str(tmp_path)], "give one input"),
+                       (["--data", str(tmp_path / "none")], "not a folder"),
+                       (["--data", str(tmp_path)], "no frame folders"),
                        (["--color", "c.png", "--depth", "d.png"], "--intrinsics")):
         rc = main(["complete", *argv, "-o", str(tmp_path / "o")])
         lines = error_lines(capfd.readouterr().err)

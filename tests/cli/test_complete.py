@@ -20,16 +20,16 @@ import cv2
 import numpy as np
 import pytest
 
-from specdepth.camera import save_intrinsics
+from specdepth.io.intrinsics import save_intrinsics
 from specdepth.cli.main import main
 from specdepth.io import (read_color, read_depth, read_point_cloud_ply, write_boundaries_png, write_color,
                           write_depth_png, write_normals_exr)
 from specdepth.pipeline.outputs import OUTPUT_FILES
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
-# 192x112, seed 4: every hole region is reached by observed depth (completed depth > 0 at every
-# pixel) and a 161-pixel mirrored-depth (reflection) patch on a shiny box.
-WIDTH, HEIGHT, SEED = 192, 112, 4
+# 192x112, seed 72: every hole region is reached by observed depth (completed depth > 0 at every
+# pixel) and a 419-pixel mirrored-depth (reflection) patch on a shiny box.
+WIDTH, HEIGHT, SEED = 192, 112, 72
 
 
 def rmse_mm(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
@@ -148,7 +148,7 @@ def test_report_has_sizes_removal_solver_timings_coverage(completed, scene):
     removed = report["removal"]["pixels_removed"]
     assert set(removed) == {"boundary", "normal_angle", "opening"}
     cleaned = read_depth(completed / "depth_cleaned.png")
-    # Every removed pixel is counted once: raw valid - cleaned valid (measured 1524 = 128 + 946 + 450).
+    # Every removed pixel is counted once: raw valid - cleaned valid (measured 4634 = 172 + 1932 + 2530).
     assert sum(removed.values()) == int(np.count_nonzero(scene.raw_depth > 0)) - int(np.count_nonzero(cleaned > 0))
     assert report["coverage"]["completed"] == 1.0
     assert report["coverage"]["cleaned"] < report["coverage"]["raw"] < 1.0
@@ -157,7 +157,7 @@ def test_report_has_sizes_removal_solver_timings_coverage(completed, scene):
 def test_completes_the_holes_close_to_the_truth(completed, scene):
     depth = np.load(completed / "depth_completed.npy")
     assert scene.hole_mask.sum() > 1000
-    # measured 14.0 mm on the 1594 raw-hole pixels
+    # measured 5.6 mm on the 3186 raw-hole pixels
     assert rmse_mm(depth, scene.depth, scene.hole_mask) < 25.0
 
 
@@ -167,7 +167,7 @@ def test_cleanup_removes_the_reflection_patch(completed, scene):
     cleaned = read_depth(completed / "depth_cleaned.png")
     assert np.mean(cleaned[reflection] == 0) >= 0.9  # measured 1.00
     depth = np.load(completed / "depth_completed.npy")
-    assert rmse_mm(depth, scene.depth, reflection) < 10.0  # measured 0.9 mm
+    assert rmse_mm(depth, scene.depth, reflection) < 10.0  # measured 2.7 mm
 
 
 def test_no_cleanup_keeps_the_wrong_depth(tmp_path, frame, scene, completed, capfd):
@@ -179,7 +179,7 @@ def test_no_cleanup_keeps_the_wrong_depth(tmp_path, frame, scene, completed, cap
     np.testing.assert_array_equal(cleaned, read_depth(frame["depth"]))  # nothing removed
     without = rmse_mm(np.load(out / "depth_completed.npy"), scene.depth, scene.reflection_mask)
     with_cleanup = rmse_mm(np.load(completed / "depth_completed.npy"), scene.depth, scene.reflection_mask)
-    # measured: 101 mm without, 0.9 mm with cleanup
+    # measured: 121 mm without, 2.7 mm with cleanup
     assert without > 50.0 and without > 5 * with_cleanup
 
 
@@ -397,17 +397,19 @@ def test_console_script_prints_one_line_without_traceback(tmp_path, frame):
 
 
 def test_hole_region_no_observed_depth_reaches_is_written_as_no_depth(tmp_path):
-    """Seed 0 at 160x96: a shiny sphere without any raw depth, enclosed by its boundaries. The
-    solver leaves ~0 m there (measured -2e-5 m, which used to crash the PNG writer with a
-    traceback); the outputs must stay writable and agree on which pixels have depth."""
+    """Seed 0 at 160x96: the removal takes all the depth of two objects (837 px), enclosed by
+    their boundaries. The solver leaves ~0 m there (measured 1.5e-5 m; -2e-5 m once crashed the
+    PNG writer with a traceback); the outputs must stay writable and agree on which pixels have
+    depth."""
     scene = make_tabletop_scene(160, 96, 0)
-    unobserved = np.zeros(scene.depth.shape, bool)
-    for i in np.unique(scene.object_mask[scene.object_mask > 0]):
-        if not (scene.raw_depth[scene.object_mask == i] > 0).any():
-            unobserved |= scene.object_mask == i
-    assert unobserved.sum() > 100
     out = tmp_path / "out"
     assert run_quiet(complete_argv(write_frame(tmp_path / "in", scene), out)) == 0
+    cleaned = read_depth(out / "depth_cleaned.png")
+    unobserved = np.zeros(scene.depth.shape, bool)
+    for i in np.unique(scene.object_mask[scene.object_mask > 0]):
+        if not (cleaned[scene.object_mask == i] > 0).any():
+            unobserved |= scene.object_mask == i
+    assert unobserved.sum() > 100
     npy = np.load(out / "depth_completed.npy")
     png = cv2.imread(str(out / "depth_completed.png"), cv2.IMREAD_UNCHANGED)
     assert (npy >= 0).all()

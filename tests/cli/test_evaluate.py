@@ -10,9 +10,9 @@ import pytest
 from specdepth.cli.main import main
 from specdepth.eval.datasets import write_analytic_sample
 from specdepth.eval.runner import METHOD_KEYS
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
-WIDTH, HEIGHT, SEED = 212, 120, 0
+WIDTH, HEIGHT, SEED = 212, 120, 79  # every object keeps some depth through the oracle's removal
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def test_evaluate_runs_and_resumes(tmp_path, dataset, capfd):
 @pytest.mark.parametrize("argv, message", [
     (["evaluate"], "nothing to evaluate"),
     (["evaluate", "--data", "{missing}"], "folder not found"),
-    (["evaluate", "--data", "{data}", "--limit", "0"], "--limit must be at least 1"),
+    (["evaluate", "--data", "{data}", "--count", "0"], "--count must be at least 1"),
     (["evaluate", "--real", "transcg", "{data}"], "unknown kind"),
     (["evaluate", "--real", "cleargrasp", "{data}"], "camera_intrinsics.yaml"),
     (["evaluate", "--data", "{data}", "--weights", "{missing}"], "missing"),

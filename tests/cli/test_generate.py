@@ -27,7 +27,7 @@ EXACT = tuple(f for f in SAMPLE_FILES if f != "normals.exr")
 
 
 def _generate(out, *extra):
-    return main(["generate", str(out), *ARGS, *extra])
+    return main(["generate", "-o", str(out), *ARGS, *extra])
 
 
 def _one_error_line(err: str) -> str:
@@ -106,12 +106,12 @@ def test_other_settings_refused_unless_force(first, tmp_path, capfd):
     shutil.copytree(keep, out)
     before = (out / DATASET_FILE).read_bytes()
     capfd.readouterr()
-    assert main(["generate", str(out), *ARGS, "--seed", "6", "--samples", "3"]) == 2
+    assert main(["generate", "-o", str(out), *ARGS, "--seed", "6", "--samples", "3"]) == 2
     line = _one_error_line(capfd.readouterr().err)
     assert "render_samples" in line and "seed" in line and "--force" in line
     assert (out / DATASET_FILE).read_bytes() == before
     # --force mixes: existing samples stay as they are, nothing to render for indices 0..2
-    assert main(["generate", str(out), *ARGS, "--seed", "6", "--force"]) == 0
+    assert main(["generate", "-o", str(out), *ARGS, "--seed", "6", "--force"]) == 0
     assert "rendered 0 new samples" in capfd.readouterr().err
     meta = json.loads((out / DATASET_FILE).read_text())
     assert meta["mixed"] is True and meta["settings"]["seed"] == 6
@@ -122,7 +122,7 @@ def test_other_settings_refused_unless_force(first, tmp_path, capfd):
                                   "transparent_above_1", "transparent_negative"])
 def test_bad_input_is_one_line_exit_2(tmp_path, capfd, case):
     out = tmp_path / "ds"
-    args = ["generate", str(out), *ARGS]
+    args = ["generate", "-o", str(out), *ARGS]
     if case == "count0":
         args += ["--count", "0"]
     elif case == "file":

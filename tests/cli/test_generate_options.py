@@ -3,11 +3,11 @@
 from specdepth.cli.generate import settings_from_args
 from specdepth.cli.main import build_parser
 from specdepth.scene import sample_tabletop
-from specdepth.scene.material_class import TRANSPARENT, material_class
+from specdepth.truth import TRANSPARENT, material_class
 
 
 def _settings(*extra):
-    return settings_from_args(build_parser().parse_args(["generate", "out", "--count", "4", *extra]))
+    return settings_from_args(build_parser().parse_args(["generate", "-o", "out", "--count", "4", *extra]))
 
 
 def test_the_colour_stream_is_on_unless_clean_color():

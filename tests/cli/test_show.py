@@ -33,7 +33,7 @@ def test_sheet_rows_grow_with_n(tmp_path, capfd):
     heights = []
     for n in (1, 3, 16):
         sheet = tmp_path / f"sheet{n}.png"
-        assert main(["show", str(ds), "--n", str(n), "-o", str(sheet)]) == 0
+        assert main(["show", "--data", str(ds), "--count", str(n), "-o", str(sheet)]) == 0
         heights.append(read_color(sheet).shape[0])
         assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
     assert heights[0] < heights[1] == heights[2]  # 16 asked, 3 there
@@ -45,12 +45,12 @@ def test_sheet_rows_grow_with_n(tmp_path, capfd):
 def test_bad_input_is_one_line_exit_2(tmp_path, capfd, case):
     ds = tmp_path / "ds"
     out = tmp_path / "sheet.png"
-    args = ["show", str(ds), "-o", str(out)]
+    args = ["show", "--data", str(ds), "-o", str(out)]
     if case == "empty":
         ds.mkdir()
     elif case in ("n0", "not_png"):
         _fake_dataset(ds, n=1)
-        args = (args + ["--n", "0"]) if case == "n0" else ["show", str(ds), "-o", str(tmp_path / "sheet.jpg")]
+        args = (args + ["--count", "0"]) if case == "n0" else ["show", "--data", str(ds), "-o", str(tmp_path / "sheet.jpg")]
     assert main(args) == 2
     lines = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("specdepth: error: ")

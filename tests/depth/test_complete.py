@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from specdepth.depth.complete import complete_depth, nearest_fill, solve_direct
+from specdepth.depth.complete import approximate_nearest_warm_start as nearest_fill
+from specdepth.depth.complete import complete_depth, solve_direct
 from specdepth.depth.energy import assemble_stencil
-from specdepth.synthetic import make_solver_case
+from specdepth.scene.analytic import make_solver_case
 
 
 def _hole_rmse(a, b, holes):

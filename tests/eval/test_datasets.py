@@ -12,7 +12,7 @@ from specdepth.errors import InputError
 from specdepth.eval.datasets import (SPECULAR_MAX_ROUGHNESS, cleargrasp_sources, generator_sources, is_specular,
                                      write_analytic_sample)
 from specdepth.io import write_color, write_exr
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
 REAL_CLEARGRASP = Path(__file__).resolve().parents[3] / "shared" / "realdata" / "cleargrasp_d435"
 

@@ -14,11 +14,12 @@ from specdepth.eval.datasets import REGIONS, generator_sources, load_generator_f
 from specdepth.eval.runner import METHOD_KEYS, Evaluator, aggregate, region_metrics
 from specdepth.eval.suite import DatasetSpec, check_targets, run_suite
 from specdepth.pipeline import Guidance
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
-# 212x120, seed 0: every object region is reached by some raw depth, and a shiny box carries a
-# wrong (mirrored) depth patch that only the removal step takes out.
-WIDTH, HEIGHT, SEED = 212, 120, 0
+# 212x120, seed 79: every object keeps some depth through the oracle's removal (no island that
+# no observed depth reaches), and a shiny box carries a wrong (mirrored) depth patch that only
+# the removal step takes out.
+WIDTH, HEIGHT, SEED = 212, 120, 79
 
 
 class TrueGuidance:

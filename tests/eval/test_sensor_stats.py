@@ -8,18 +8,9 @@ import numpy as np
 import pytest
 
 from specdepth.camera import Intrinsics
-from specdepth.eval.sensor_stats import (
-    aggregate_reports,
-    discontinuities,
-    edge_band,
-    error_stats,
-    fill_nearest,
-    hole_rate_near_edges,
-    invalid_left_band_px,
-    noise_vs_distance,
-    sensor_report,
-    valid_fraction,
-)
+from specdepth.eval.sensor_stats import aggregate_reports, noise_vs_distance, sensor_report
+from specdepth.metrics.raw_depth import edge_band, error_stats, hole_rate_near_edges, invalid_left_band_px, valid_fraction
+from specdepth.truth import discontinuities, fill_nearest
 from specdepth.io import write_depth_exr, write_depth_png
 from specdepth.sensor import D435Rig
 

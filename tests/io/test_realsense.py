@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from specdepth.camera.intrinsics import intrinsics_from_dict
+from specdepth.io.intrinsics import intrinsics_from_dict
 from specdepth.errors import InputError
 from specdepth.io import bag_info, frames_from_pipeline, read_bag
 from specdepth.io.realsense import pixels_to_rgb

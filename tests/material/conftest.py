@@ -32,15 +32,6 @@ def material_data(tmp_path_factory) -> dict[str, Path]:
             "val": render_material_dataset(base / "val", 4, seed=12)}
 
 
-@pytest.fixture(scope="session")
-def one_torch_thread():
-    torch = pytest.importorskip("torch")
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def tiny_material_config(data: dict[str, Path], output: Path, **overrides):
     from specdepth.nets.material_train import MaterialTrainConfig
 

@@ -31,7 +31,7 @@ def _run(capsys, *argv):
 
 def test_material_with_mask(material_run, sample, tmp_path, capsys):
     out = tmp_path / "out"
-    rc, _ = _run(capsys, "material", "--image", sample / "color.png", "--mask", sample / "mask.png", "--weights",
+    rc, _ = _run(capsys, "material", "--color", sample / "color.png", "--mask", sample / "mask.png", "--weights",
                  material_run["weights"], "--no-preview", "--threads", 1, "-o", out)
     assert rc == 0
     rec = json.loads((out / "material.json").read_text())
@@ -48,7 +48,7 @@ def test_material_with_mask(material_run, sample, tmp_path, capsys):
 def test_mask_fallbacks(material_run, sample, tmp_path, capsys):
     cam = json.loads((sample / "camera.json").read_text())
     (tmp_path / "k.json").write_text(json.dumps(cam["intrinsics"]))
-    common = ["--image", sample / "color.png", "--weights", material_run["weights"], "--no-preview", "--threads", 1]
+    common = ["--color", sample / "color.png", "--weights", material_run["weights"], "--no-preview", "--threads", 1]
     rc, _ = _run(capsys, "material", *common, "--depth", sample / "depth.exr", "--intrinsics", tmp_path / "k.json",
                  "-o", tmp_path / "d")
     assert rc == 0 and json.loads((tmp_path / "d" / "material.json").read_text())["inputs"]["mask"]["source"] == "depth"
@@ -65,7 +65,7 @@ def test_mask_fallbacks(material_run, sample, tmp_path, capsys):
 def test_preview_render(material_run, sample, tmp_path, capsys):
     pytest.importorskip("bpy")
     out = tmp_path / "p"
-    rc, _ = _run(capsys, "material", "--image", sample / "color.png", "--mask", sample / "mask.png", "--weights",
+    rc, _ = _run(capsys, "material", "--color", sample / "color.png", "--mask", sample / "mask.png", "--weights",
                  material_run["weights"], "--shape", "cube", "--preview-size", 32, "--preview-samples", 2, "-o", out)
     assert rc == 0
     sheet = read_color(out / "preview.png")
@@ -86,14 +86,14 @@ def _bad_inputs(root: Path, sample: Path) -> dict:
     write_color(root / "grey3.png", np.repeat(cv2.cvtColor(color, cv2.COLOR_RGB2GRAY)[..., None], 3, axis=2))
     img, msk = sample / "color.png", sample / "mask.png"
     return {
-        "sizes differ": (["--image", img, "--mask", root / "small_mask.png"], "image is"),
-        "empty mask": (["--image", img, "--mask", root / "empty.png"], "empty"),
-        "full mask": (["--image", img, "--mask", root / "full.png"], "whole image"),
-        "non-image file": (["--image", root / "notes.png", "--mask", msk], "not a readable image"),
-        "greyscale photo": (["--image", root / "grey.png", "--mask", msk], "greyscale"),
-        "grey in three channels": (["--image", root / "grey3.png", "--mask", msk], "greyscale"),
-        "missing photo": (["--image", root / "nope.png", "--mask", msk], "not found"),
-        "depth without intrinsics": (["--image", img, "--depth", sample / "depth.exr"], "--intrinsics"),
+        "sizes differ": (["--color", img, "--mask", root / "small_mask.png"], "image is"),
+        "empty mask": (["--color", img, "--mask", root / "empty.png"], "empty"),
+        "full mask": (["--color", img, "--mask", root / "full.png"], "whole image"),
+        "non-image file": (["--color", root / "notes.png", "--mask", msk], "not a readable image"),
+        "greyscale photo": (["--color", root / "grey.png", "--mask", msk], "greyscale"),
+        "grey in three channels": (["--color", root / "grey3.png", "--mask", msk], "greyscale"),
+        "missing photo": (["--color", root / "nope.png", "--mask", msk], "not found"),
+        "depth without intrinsics": (["--color", img, "--depth", sample / "depth.exr"], "--intrinsics"),
     }
 
 
@@ -104,7 +104,7 @@ def test_outputs_never_overwrite_inputs_or_ground_truth(material_run, sample, tm
     shutil.copytree(sample, folder)
     truth = (folder / "material.json").read_text()
     for argv, message in ((["--mask", folder / "mask.png"], "overwrite --mask"), ([], "not written by")):
-        rc, captured = _run(capsys, "material", "--image", folder / "color.png", *argv, "--weights",
+        rc, captured = _run(capsys, "material", "--color", folder / "color.png", *argv, "--weights",
                             material_run["weights"], "--no-preview", "-o", folder)
         assert rc == 2 and message in captured.err and len(captured.err.strip().splitlines()) == 1
     assert (folder / "material.json").read_text() == truth
@@ -129,7 +129,7 @@ def test_train_and_eval_cli(material_data, tmp_path, capsys, one_torch_thread):
     weights = run / "material-resnet10t-3ch-5out.safetensors"
     assert weights.is_file()
     rc, captured = _run(capsys, "eval-nets", "--task", "material", "--weights", weights, "--data", material_data["val"],
-                        "--extra-data", material_data["train"], "--json", tmp_path / "eval.json")
+                        "--extra-data", material_data["train"], "-o", tmp_path / "eval.json")
     assert rc == 0
     report = json.loads((tmp_path / "eval.json").read_text())
     assert [r["samples"] + r["skipped_empty_mask"] for r in report["results"]] == [4, 12]

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from specdepth.material.export import gltf_material, material_record, mtl_text, srgb_hex, write_outputs
-from specdepth.material.metrics import material_metrics, truth_vector
+from specdepth.metrics.material import material_metrics, truth_vector
 
 
 def test_record_and_hex():

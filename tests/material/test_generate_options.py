@@ -9,7 +9,7 @@ from specdepth.scene.sampling import sample_material_scene
 
 
 def _settings(*extra):
-    args = build_parser().parse_args(["generate", "out", "--mode", "material", "--count", "4", *extra])
+    args = build_parser().parse_args(["generate", "-o", "out", "--mode", "material", "--count", "4", *extra])
     return settings_from_args(args)
 
 
@@ -31,13 +31,13 @@ def test_second_experiment_settings_reach_the_scenes():
 
 @pytest.mark.parametrize("p", ["-0.1", "1.5"])
 def test_bad_probability_is_one_line_exit_2(p, tmp_path, capsys):
-    rc = main(["generate", str(tmp_path / "d"), "--mode", "material", "--count", "1", "--point-light-probability", p])
+    rc = main(["generate", "-o", str(tmp_path / "d"), "--mode", "material", "--count", "1", "--point-light-probability", p])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "point-light-probability" in err[0]
     assert not (tmp_path / "d").exists()
 
 
 def test_material_options_refused_in_depth_mode(tmp_path, capsys):
-    rc = main(["generate", str(tmp_path / "d"), "--count", "1", "--no-metallic"])
+    rc = main(["generate", "-o", str(tmp_path / "d"), "--count", "1", "--no-metallic"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--mode material" in err[0]

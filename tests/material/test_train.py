@@ -28,7 +28,8 @@ def test_training_lowers_the_loss(material_run):
 
 
 def test_weights_card_and_predictor(material_run, material_data):
-    from specdepth.nets.material import MaterialPredictor, read_material_sample
+    from specdepth.nets.material import read_material_sample
+    from specdepth.nets.material_predict import MaterialPredictor
 
     weights = Path(material_run["weights"])
     card = json.loads(weights.with_suffix(".json").read_text())
@@ -43,7 +44,8 @@ def test_weights_card_and_predictor(material_run, material_data):
 
 
 def test_evaluate_matches_validation_metric(material_run, material_data):
-    from specdepth.nets.material import MaterialPredictor, find_material_samples
+    from specdepth.nets.material import find_material_samples
+    from specdepth.nets.material_predict import MaterialPredictor
     from specdepth.nets.material_train import evaluate_material
 
     predictor = MaterialPredictor(material_run["weights"], threads=1)
@@ -72,7 +74,7 @@ def test_resume_continues(material_run, material_data, tmp_path):
 def test_tampered_weights_are_refused(material_run, tmp_path):
     import shutil
 
-    from specdepth.nets.material import MaterialPredictor
+    from specdepth.nets.material_predict import MaterialPredictor
 
     weights = Path(material_run["weights"])
     for p in (weights, weights.with_suffix(".json")):
@@ -108,7 +110,8 @@ def test_onnx_export_matches_and_needs_no_torch(material_run, material_data, tmp
     import sys
 
     from specdepth.cli.main import main
-    from specdepth.nets.material import MaterialPredictor, find_material_samples, read_material_sample
+    from specdepth.nets.material import find_material_samples, read_material_sample
+    from specdepth.nets.material_predict import MaterialPredictor
 
     onnx = tmp_path / "m.onnx"
     assert main(["export-onnx", "--weights", material_run["weights"], "-o", str(onnx)]) == 0

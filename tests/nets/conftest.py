@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from specdepth.io import write_color, write_normals_exr
-from specdepth.synthetic.analytic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
 TINY_DECODER = [16, 16, 8, 8, 8]  # a small U-Net decoder for fast tests
 TINY_ENCODER = "tu-resnet10t"  # timm ResNet-10-T (5 M parameters): dense convolutions, quick here
@@ -25,21 +25,6 @@ def write_samples(root: Path, count: int, size: int = 64, first_seed: int = 0) -
         write_normals_exr(folder / "normals.exr", scene.normals)
         cv2.imwrite(str(folder / "boundary.png"), (scene.boundary > 0.5).astype(np.uint8) * 255)
     return root
-
-
-@pytest.fixture(scope="session", autouse=True)
-def one_torch_thread():
-    """One intra-op thread: on this shared 2-core machine two OpenMP threads that wait for each
-    other while other jobs hold a core made training steps 3x slower, not faster."""
-    try:
-        import torch
-    except ImportError:
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="session")
@@ -60,7 +45,7 @@ def tiny_config(data: dict[str, Path], output: Path, epochs: int = 2, **override
 
 
 @pytest.fixture(scope="session")
-def trained_run(tiny_data, tmp_path_factory) -> dict:
+def trained_run(tiny_data, tmp_path_factory, one_torch_thread) -> dict:
     """A 2-epoch joint run at 32x32 on the tiny dataset (shared by the training, predictor and CLI tests)."""
     pytest.importorskip("torch")
     pytest.importorskip("segmentation_models_pytorch")

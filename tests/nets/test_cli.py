@@ -12,7 +12,7 @@ pytest.importorskip("torch")
 pytest.importorskip("segmentation_models_pytorch")
 
 from specdepth.cli.main import main  # noqa: E402
-from specdepth.nets.evaluate import read_cleargrasp_normals  # noqa: E402
+from specdepth.io.cleargrasp import read_cleargrasp_normals  # noqa: E402
 
 from .conftest import TINY_ENCODER  # noqa: E402
 
@@ -23,14 +23,14 @@ def test_train_eval_export_commands(tiny_data, tmp_path, capsys):
     run_dir = tmp_path / "run"
     code = main(["train", "normals", "--data", str(tiny_data["train"]), "--val", str(tiny_data["val"]),
                  "--encoder", TINY_ENCODER, "--resolution", "32", "--epochs", "1", "--batch", "4", "--workers", "0",
-                 "--threads", "1", "--no-progress", "--max-samples", "4", "-o", str(run_dir)])
+                 "--threads", "1", "--no-progress", "--count", "4", "-o", str(run_dir)])
     assert code == 0
     weights = run_dir / f"normals-unet-{TINY_ENCODER}.safetensors"
     assert weights.is_file() and (run_dir / "log.csv").is_file() and (run_dir / "config.json").is_file()
     assert main(["export-onnx", "--weights", str(weights)]) == 0
     report = tmp_path / "eval.json"
     assert main(["eval-nets", "--weights", str(weights.with_suffix(".onnx")), "--data", str(tiny_data["val"]),
-                 "--json", str(report)]) == 0
+                 "-o", str(report)]) == 0
     data = json.loads(report.read_text())["data"]
     assert data["samples"] == 4 and data["normals"]["pooled"]["count"] == 4 * 64 * 64
     assert set(data["normals"]["per_image_mean"]) >= {"mean", "median", "pct_11_25", "pct_22_5", "pct_30"}
@@ -44,7 +44,7 @@ def test_train_eval_export_commands(tiny_data, tmp_path, capsys):
                "from specdepth.cli.main import main\n"
                "sys.exit(main(sys.argv[1:]))\n")
     core = subprocess.run([sys.executable, "-c", blocker, "eval-nets", "--weights", str(weights.with_suffix(".onnx")),
-                           "--data", str(tiny_data["val"]), "--json", str(tmp_path / "core.json")],
+                           "--data", str(tiny_data["val"]), "-o", str(tmp_path / "core.json")],
                           capture_output=True, text=True, timeout=120)
     assert core.returncode == 0, core.stderr
     assert json.loads((tmp_path / "core.json").read_text())["data"]["normals"] == data["normals"]
@@ -55,7 +55,7 @@ def test_train_eval_export_commands(tiny_data, tmp_path, capsys):
 
 def test_joint_eval_reports_boundaries(trained_run, tiny_data, tmp_path):
     report = tmp_path / "eval.json"
-    assert main(["eval-nets", "--weights", trained_run["weights"], "--data", str(tiny_data["val"]), "--json", str(report),
+    assert main(["eval-nets", "--weights", trained_run["weights"], "--data", str(tiny_data["val"]), "-o", str(report),
                  "--per-image"]) == 0
     b = json.loads(report.read_text())["data"]["boundaries"]
     assert b["tolerance_px"] == 2 and 0 <= b["ods_f"] <= 1 and len(b["images"]) == 4
@@ -121,7 +121,7 @@ def test_cleargrasp_conversion_agrees_with_its_depth():
     import cv2
 
     from specdepth.camera import Intrinsics
-    from specdepth.eval.metrics import normal_angle_errors
+    from specdepth.metrics.normals import normal_angle_errors
     from specdepth.geometry.normals import normals_from_depth
     from specdepth.io import read_exr
 

@@ -5,7 +5,8 @@ torch = pytest.importorskip("torch")
 
 from specdepth.errors import InputError  # noqa: E402
 from specdepth.nets.config import Augment  # noqa: E402
-from specdepth.nets.data import SampleDataset, dataset_mean_std, find_samples, geometry  # noqa: E402
+from specdepth.nets.data import SampleDataset, dataset_mean_std  # noqa: E402
+from specdepth.nets.samples import find_samples, geometry  # noqa: E402
 
 
 def test_items_shapes_and_normalisation(tiny_data):

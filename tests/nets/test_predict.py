@@ -9,7 +9,8 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")
 
 from specdepth.errors import InputError  # noqa: E402
-from specdepth.nets.card import load_weights, sha256_file  # noqa: E402
+from specdepth.nets.card import sha256_file  # noqa: E402
+from specdepth.nets.models import load_weights  # noqa: E402
 from specdepth.nets.padding import pad_to_multiple, unpad  # noqa: E402
 from specdepth.nets.predict import CombinedPredictor, load_predictor  # noqa: E402
 

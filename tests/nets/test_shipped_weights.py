@@ -12,9 +12,9 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("torch") is None, reaso
 
 
 def test_shipped_joint_network_loads_and_predicts():
-    from specdepth.eval.metrics import normal_metrics
+    from specdepth.metrics.normals import normal_metrics
     from specdepth.nets.predict import load_predictor
-    from specdepth.synthetic.analytic import make_tabletop_scene
+    from specdepth.scene.analytic import make_tabletop_scene
 
     weights = [p for p in shipped_weights() if p.suffix == ".safetensors"]
     assert weights, "no shipped weights in specdepth/nets/weights/"

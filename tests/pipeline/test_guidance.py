@@ -10,7 +10,7 @@ from specdepth.errors import InputError
 from specdepth.pipeline import GuidancePredictor, correct_frame
 from specdepth.pipeline.guidance import MAX_UPSCALE, MIN_SIDE_PX, network_scale, training_focal_px
 from specdepth.scene.presets import preset
-from specdepth.synthetic import make_tabletop_scene
+from specdepth.scene.analytic import make_tabletop_scene
 
 CARD = {"training": {"data": {"settings": {"camera": {"fx": 177.76683865055838}}}}}
 

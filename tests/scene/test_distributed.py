@@ -61,7 +61,7 @@ def _no_ray_address(monkeypatch):
 @pytest.fixture(scope="module")
 def one_worker(tmp_path_factory):
     out = tmp_path_factory.mktemp("one") / "ds"
-    assert main(["generate", str(out), *ARGS, "--workers", "1"]) == 0
+    assert main(["generate", "-o", str(out), *ARGS, "--workers", "1"]) == 0
     return out
 
 
@@ -75,7 +75,7 @@ def ray_auto(tmp_path_factory, one_worker):
     temp = _short_temp("sdt")
     saved, tempfile.tempdir = tempfile.tempdir, temp
     try:
-        code = main(["generate", str(out), *ARGS, "--ray", "auto", "--workers", "2"])
+        code = main(["generate", "-o", str(out), *ARGS, "--ray", "auto", "--workers", "2"])
         left = os.listdir(temp)
     finally:
         tempfile.tempdir = saved
@@ -102,7 +102,7 @@ def test_missing_ray_is_one_line(monkeypatch, tmp_path, capfd):
     if importlib.util.find_spec("bpy") is None:
         return  # without Blender, generate refuses before it gets to Ray
     out = tmp_path / "ds"
-    assert main(["generate", str(out), *ARGS, "--ray", "auto"]) == 2
+    assert main(["generate", "-o", str(out), *ARGS, "--ray", "auto"]) == 2
     line = _one_error_line(capfd.readouterr().err)
     assert line.endswith(INSTALL_HINT) and not out.exists()
 
@@ -112,7 +112,7 @@ def test_missing_ray_is_one_line(monkeypatch, tmp_path, capfd):
 @pytest.mark.parametrize("address", ["head-node", "127.0.0.1:1", "no-such-host.invalid:6379"])
 def test_bad_address_is_one_line_and_creates_nothing(tmp_path, capfd, address):
     out = tmp_path / "ds"
-    assert main(["generate", str(out), *ARGS, "--ray", address]) == 2
+    assert main(["generate", "-o", str(out), *ARGS, "--ray", address]) == 2
     line = _one_error_line(capfd.readouterr().err)
     assert address in line and not out.exists()
 
@@ -150,7 +150,7 @@ def test_resume_renders_only_the_missing_sample(ray_auto, ray_session, tmp_path,
     shutil.rmtree(out / "000001")
     mtimes = [(out / f"{i:06d}").stat().st_mtime_ns for i in (0, 2)]
     capfd.readouterr()
-    assert main(["generate", str(out), *ARGS, "--ray", "auto"]) == 0
+    assert main(["generate", "-o", str(out), *ARGS, "--ray", "auto"]) == 0
     err = capfd.readouterr().err
     assert "rendered 1 new samples" in err and "3 of 3 complete" in err
     assert ray_session.is_initialized()  # not the command's to shut down
@@ -168,7 +168,7 @@ def test_ctrl_c_lets_renders_in_flight_finish_and_exits_130(tmp_path):
     the ones in flight are finished, and the exit code is 130."""
     out = tmp_path / "ds"
     # enough samples that the run is surely still going when the signal lands
-    cmd = [sys.executable, "-m", "specdepth.cli.main", "generate", str(out), *ARGS, "--count", str(COUNT_CTRL_C),
+    cmd = [sys.executable, "-m", "specdepth.cli.main", "generate", "-o", str(out), *ARGS, "--count", str(COUNT_CTRL_C),
            "--no-denoise", "--ray", "auto", "--workers", "2"]
     # A shell that runs its job in the background (as CI may) starts it with SIGINT ignored, and
     # a Python started that way never turns SIGINT into KeyboardInterrupt: give the child the

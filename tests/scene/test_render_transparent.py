@@ -11,7 +11,7 @@ bpy = pytest.importorskip("bpy")
 from specdepth.scene import SamplingSettings, catalog, custom, sample_tabletop  # noqa: E402
 from specdepth.scene.blender import render_sample  # noqa: E402
 from specdepth.scene.description import validate_description  # noqa: E402
-from specdepth.scene.material_class import BACKGROUND, TRANSPARENT, class_table, material_class  # noqa: E402
+from specdepth.truth import BACKGROUND, TRANSPARENT, class_table, material_class  # noqa: E402
 from specdepth.scene.sample import read_sample  # noqa: E402
 from specdepth.scene.sampling import sample_transparent_material  # noqa: E402
 

@@ -6,7 +6,7 @@ import pytest
 from specdepth.errors import InputError
 from specdepth.scene import SamplingSettings, catalog, sample_tabletop
 from specdepth.scene.description import description_to_json, validate_description
-from specdepth.scene.material_class import TRANSPARENT, material_class
+from specdepth.truth import TRANSPARENT, material_class
 from specdepth.scene.vessels import vessel_shells
 
 

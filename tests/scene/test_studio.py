@@ -113,7 +113,7 @@ def test_cli_flag_selects_the_environment():
     from specdepth.cli.generate import settings_from_args
     from specdepth.cli.main import build_parser
 
-    argv = ["generate", "out", "--count", "1", "--mode", "material"]
+    argv = ["generate", "-o", "out", "--count", "1", "--mode", "material"]
     assert settings_from_args(build_parser().parse_args(argv)).material_environment == "studio"
     legacy = settings_from_args(build_parser().parse_args(argv + ["--material-environment", "legacy"]))
     assert legacy.material_environment == "legacy"

@@ -1,8 +1,7 @@
 """The rule-level D435 model (specdepth.sensor.rules): fidelity targets of issue 4 on rendered
-scenes (160x120, 4 samples) and analytic ones, determinism, and the run time at 848x480."""
+scenes (160x120, 4 samples) and analytic ones, determinism (its run time: benchmarks/sensor.py)."""
 
 import copy
-import time
 
 import cv2
 import numpy as np
@@ -398,20 +397,9 @@ def test_write_raw_depth_is_uint16_millimetres(tmp_path):
     np.testing.assert_array_equal(read_depth(tmp_path / "raw_depth.png"), out)
 
 
-def test_run_time_at_848x480():
-    k = preset("d435_848x480")
-    assert ir_intrinsics(k, "d435_848x480").fx == pytest.approx(427.0)
-    s = analytic_sample(k, (0.0, -0.4, 0.35), (0.0, 0.0, 0.02), preset_name="d435_848x480",
-                        spheres=[((0.0, 0.0, 0.04), 0.04, (1.0, 0.03)), ((0.08, 0.03, 0.03), 0.03, (0.0, 0.2)),
-                                 ((-0.08, 0.02, 0.03), 0.03, (0.0, 0.9))])
-    simulate_rules(s)  # compile / load the numba kernels
-    times = []
-    for _ in range(3):
-        t = time.perf_counter()
-        out = simulate_rules(s)
-        times.append(time.perf_counter() - t)
-    print(f"848x480: {', '.join(f'{x * 1e3:.0f}' for x in times)} ms per frame; valid {(out > 0).mean():.3f}")
-    assert min(times) < 0.5  # target 0.2 s on a quiet machine; slack for a busy one
+def test_ir_imagers_at_848x480():
+    """(The run time at 848x480: ``python benchmarks/sensor.py --analytic``.)"""
+    assert ir_intrinsics(preset("d435_848x480"), "d435_848x480").fx == pytest.approx(427.0)
 
 
 def test_the_sensor_imports_neither_blender_nor_torch():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from specdepth.scene import custom
-from specdepth.scene.material_class import DIFFUSE, TRANSPARENT
+from specdepth.truth import DIFFUSE, TRANSPARENT
 from specdepth.sensor import D435Rig
 from specdepth.sensor.rules import RulesParams, ior_table, simulate_rules, simulate_rules_layers
 

@@ -23,7 +23,7 @@ def _raw(folder):
 @needs_bpy
 def test_generate_with_rules_writes_the_simulation_and_sensor_reproduces_it(tmp_path, capfd):
     out = tmp_path / "ds"
-    assert main(["generate", str(out), *ARGS, "--sensor", "rules"]) == 0
+    assert main(["generate", "-o", str(out), *ARGS, "--sensor", "rules"]) == 0
     for i in range(2):
         folder = out / f"{i:06d}"
         raw = _raw(folder)
@@ -40,15 +40,15 @@ def test_generate_with_rules_writes_the_simulation_and_sensor_reproduces_it(tmp_
 
     # the same dataset with another sensor level is another dataset: refused, one line
     capfd.readouterr()
-    assert main(["generate", str(out), *ARGS, "--sensor", "stereo"]) == 2
+    assert main(["generate", "-o", str(out), *ARGS, "--sensor", "stereo"]) == 2
     assert len(capfd.readouterr().err.strip().splitlines()) == 1
 
-    # `specdepth sensor` skips what is there, and --overwrite rewrites the same bytes
+    # `specdepth sensor` skips what is there, and --force rewrites the same bytes
     before = (out / "000001" / "raw_depth.png").read_bytes()
     (out / "000000" / "raw_depth.png").unlink()
-    assert main(["sensor", "--scene-dir", str(out), "--level", "rules"]) == 0
+    assert main(["sensor", "--data", str(out), "--level", "rules"]) == 0
     assert "1 already simulated, 1 to do" in " ".join(capfd.readouterr().err.split())  # rich wraps lines
-    assert main(["sensor", "--scene-dir", str(out / "000001"), "--overwrite"]) == 0
+    assert main(["sensor", "--data", str(out / "000001"), "--force"]) == 0
     assert (out / "000001" / "raw_depth.png").read_bytes() == before
 
 
@@ -56,9 +56,9 @@ def test_sensor_bad_input_is_one_line_exit_2(tmp_path, capfd):
     (tmp_path / "file.txt").write_text("x")
     (tmp_path / "half" / "000000").mkdir(parents=True)
     (tmp_path / "half" / "000000" / "scene.json").write_text("{}")
-    for args in (["--scene-dir", str(tmp_path / "missing")], ["--scene-dir", str(tmp_path / "file.txt")],
-                 ["--scene-dir", str(tmp_path)], ["--scene-dir", str(tmp_path / "half" / "000000")],
-                 ["--scene-dir", str(tmp_path / "half"), "--keep-ir"]):
+    for args in (["--data", str(tmp_path / "missing")], ["--data", str(tmp_path / "file.txt")],
+                 ["--data", str(tmp_path)], ["--data", str(tmp_path / "half" / "000000")],
+                 ["--data", str(tmp_path / "half"), "--keep-ir"]):
         capfd.readouterr()
         assert main(["sensor", *args]) == 2, args
         err = capfd.readouterr().err.strip().splitlines()
@@ -70,10 +70,10 @@ def test_contact_sheet_shows_the_raw_depth(tmp_path):
     from specdepth.cli.show import load_panels
 
     out = tmp_path / "ds"
-    assert main(["generate", str(out), *ARGS[:1], "1", *ARGS[2:], "--sensor", "rules"]) == 0
+    assert main(["generate", "-o", str(out), *ARGS[:1], "1", *ARGS[2:], "--sensor", "rules"]) == 0
     panels, _ = load_panels(out / "000000", raw=True)
     assert len(panels) == 7  # colour, depth, normals, boundary, mask, material class, raw
     raw = _raw(out / "000000")
     assert (panels[6][raw == 0] == 0).all() and (panels[6][raw > 0].max(axis=-1) > 0).all()
-    assert main(["show", str(out), "-o", str(tmp_path / "sheet.png")]) == 0
+    assert main(["show", "--data", str(out), "-o", str(tmp_path / "sheet.png")]) == 0
     assert cv2.imread(str(tmp_path / "sheet.png")) is not None

@@ -193,7 +193,8 @@ def rendered(tmp_path_factory):
     import tempfile
 
     from specdepth.scene.blender.ir import render_ir_pair
-    from specdepth.scene.blender.render import BACKGROUND_DEPTH_M, render_passes
+    from specdepth.scene.blender.cycles import BACKGROUND_DEPTH_M
+    from specdepth.scene.blender.render import render_passes
 
     tmp = tmp_path_factory.mktemp("ir")
     old = tempfile.tempdir

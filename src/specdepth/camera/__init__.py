@@ -1,5 +1,5 @@
-"""Pinhole camera intrinsics: reading, writing, scaling and back-projection."""
+"""The pinhole camera model: intrinsics, scaling and back-projection rays (files: specdepth.io)."""
 
-from specdepth.camera.intrinsics import Intrinsics, load_intrinsics, save_intrinsics
+from specdepth.camera.intrinsics import Intrinsics
 
-__all__ = ["Intrinsics", "load_intrinsics", "save_intrinsics"]
+__all__ = ["Intrinsics"]

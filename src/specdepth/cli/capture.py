@@ -5,14 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from specdepth.camera import save_intrinsics
-from specdepth.cli.checks import check_has_depth, prepare_output_dir
-from specdepth.cli.complete import add_correction_options, config_from_args, correct_and_write, load_guidance, \
-    network_scale_arg
-from specdepth.cli.console import console, progress_bar
+from specdepth.cli.complete import add_correction_options
+from specdepth.cli.options import deprecated, require_extra
 from specdepth.errors import InputError
-from specdepth.io import write_color, write_depth_png
-from specdepth.jsonfile import write_json
 
 FRAME_FILES = ("color.png", "depth_raw.png", "intrinsics.json")
 PNG_DEPTH_SCALE = 0.001  # saved raw depth is millimetres, whatever the camera's depth unit
@@ -23,10 +18,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "capture", help="save (and optionally correct) frames from a connected RealSense camera",
         description="Stream depth and colour from a RealSense camera, align depth to colour, skip the warm-up "
                     "frames and save each frame as OUT/frame_NNNNNN/{color.png, depth_raw.png (uint16 mm), "
-                    "intrinsics.json}, a folder `specdepth complete --frames OUT` reads. With --correct each "
+                    "intrinsics.json}, a folder `specdepth complete --data OUT` reads. With --correct each "
                     "frame is also corrected into its folder.")
     p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
-    p.add_argument("--frames", type=int, default=10, metavar="N", help="frames to save (default 10)")
+    count = p.add_argument("--count", type=int, default=10, metavar="N", help="frames to save (default 10)")
+    deprecated(p, count, "--frames")
     p.add_argument("--warmup-frames", type=int, default=30, metavar="K",
                    help="frames to skip first while auto-exposure settles (default 30; the thesis skipped 20)")
     p.add_argument("--width", type=int, default=848, help="stream width (default 848, the D435's best depth mode)")
@@ -43,23 +39,35 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from specdepth.io.capture import open_camera
-    from specdepth.io.realsense import frames_from_pipeline
-
-    if args.frames < 1:
-        raise InputError(f"--frames must be >= 1, got {args.frames}")
+    if args.count < 1:
+        raise InputError(f"--count must be >= 1, got {args.count}")
     if args.warmup_frames < 0:
         raise InputError(f"--warmup-frames must be >= 0, got {args.warmup_frames}")
+    require_extra("realsense", "specdepth capture")
+    from specdepth.io.intrinsics import save_intrinsics
+    from specdepth.cli.checks import check_has_depth, prepare_output_dir
+    from specdepth.cli.complete import compile_kernels, config_from_args, correct_and_write, load_guidance, \
+        network_scale_arg
+    from specdepth.cli.console import console, progress_bar
+    from specdepth.io import write_color, write_depth_png
+    from specdepth.io.capture import open_camera
+    from specdepth.io.realsense import frames_from_pipeline
+    from specdepth.io.jsonfile import write_json
+
     config = config_from_args(args) if args.correct else None
     scale = network_scale_arg(args.network_scale)
+    if args.from_bag is not None and not args.from_bag.is_file():
+        raise InputError(f"{args.from_bag}: file not found; expected a RealSense recording (.bag)")
     out = prepare_output_dir(args.output, [p for p in [args.from_bag] if p], ())
+    if config is not None:
+        compile_kernels()
     predictor = load_guidance(args.weights, scale, args.threads) if args.correct else None
     saved = []
     with open_camera(args.width, args.height, args.fps, args.serial, args.from_bag) as (pipeline, profile):
         source = str(args.from_bag) if args.from_bag else "RealSense camera"
-        frames = frames_from_pipeline(pipeline, profile, frames=args.frames, temporal_filter=args.temporal_filter,
+        frames = frames_from_pipeline(pipeline, profile, frames=args.count, temporal_filter=args.temporal_filter,
                                       warmup_frames=args.warmup_frames, source=source)
-        with progress_bar(args.frames, "capturing frames") as advance:
+        with progress_bar(args.count, "capturing frames") as advance:
             for frame in frames:
                 frame_dir = prepare_output_dir(out / f"frame_{frame.index:06d}", [], ())
                 write_color(frame_dir / "color.png", frame.color)
@@ -80,5 +88,5 @@ def run(args: argparse.Namespace) -> int:
                                       "warmup_frames": args.warmup_frames, "temporal_filter": args.temporal_filter,
                                       "depth_png_scale_m_per_unit": PNG_DEPTH_SCALE, "frames": saved})
     console.print(f"{len(saved)} frames saved in [bold]{out}[/bold]"
-                  + (" and corrected" if config is not None else f"; correct them with specdepth complete --frames {out}"))
+                  + (" and corrected" if config is not None else f"; correct them with specdepth complete --data {out} -o OUT"))
     return 0

@@ -6,43 +6,18 @@ from __future__ import annotations
 import argparse
 import time
 from contextlib import nullcontext
-from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from specdepth import __version__
-from specdepth.camera import Intrinsics, load_intrinsics
-from specdepth.cli.checks import check_has_depth, check_same_size, matching_intrinsics, prepare_output_dir
-from specdepth.cli.console import console, progress_bar, stage
-from specdepth.cli.frame_sources import FrameFolder, frame_folders, read_folder_frame
-from specdepth.depth.cleanup import CleanupConfig
-from specdepth.depth.complete import METHODS
-from specdepth.depth.energy import CompletionWeights
+from specdepth.cli.options import deprecated, require_extra
 from specdepth.errors import InputError
-from specdepth.io import read_boundaries, read_color, read_depth, read_normals
-from specdepth.jsonfile import read_json, write_json
-from specdepth.pipeline import CorrectionConfig, GuidancePredictor, correct_frame
-from specdepth.pipeline.outputs import OUTPUT_FILES, write_frame_outputs
 
+if TYPE_CHECKING:
+    import numpy as np
 
-@dataclass(frozen=True)
-class FrameFiles:
-    """The input files of one frame; normals / boundaries None = predicted by the networks."""
-
-    color: Path
-    depth: Path
-    intrinsics: Path
-    normals: Path | None = None
-    boundaries: Path | None = None
-
-    def named(self) -> dict[str, Path]:
-        return {name: p for name, p in zip(("color", "depth", "intrinsics", "normals", "boundaries"),
-                                           (self.color, self.depth, self.intrinsics, self.normals, self.boundaries))
-                if p is not None}
-
-    def paths(self) -> list[Path]:
-        return list(self.named().values())
+    from specdepth.camera import Intrinsics
+    from specdepth.cli.frame_sources import FrameFolder
+    from specdepth.pipeline import CorrectionConfig, GuidancePredictor
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -52,13 +27,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "remove wrong depth (boundaries, normal disagreement, speckle; thesis III.4) and complete "
                     "the depth by global optimisation (Zhang & Funkhouser). Input: one frame as files "
                     "(--color --depth --intrinsics), a RealSense recording (--bag) or a folder of frame "
-                    "folders (--frames).")
-    src = p.add_argument_group("input (one of: files, --bag, --frames)")
+                    "folders (--data).")
+    src = p.add_argument_group("input (one of: files, --bag, --data)")
     src.add_argument("--color", type=Path, help="colour image (PNG/JPEG), aligned with the depth")
     src.add_argument("--depth", type=Path, help="raw depth: 16-bit PNG (see --depth-scale), EXR or .npy (metres)")
     src.add_argument("--intrinsics", type=Path,
                      help='camera JSON {"width","height","fx","fy","cx","cy"} (Open3D and RealSense ppx/ppy '
-                          'layouts too) or YAML; with --frames: used for frame folders without their own')
+                          'layouts too) or YAML; with --data: used for frame folders without their own')
     src.add_argument("--depth-scale", type=float, default=0.001, metavar="M",
                      help="metres per unit of a 16-bit depth PNG (default 0.001 = millimetres)")
     src.add_argument("--bag", type=Path, help="RealSense recording (.bag): depth aligned to colour, scale and "
@@ -72,10 +47,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      help="--bag: skip the first K frames (auto-exposure settling; the thesis used 20)")
     src.add_argument("--temporal-filter", action="store_true",
                      help="--bag: librealsense's temporal filter over the frames in order (static scenes)")
-    src.add_argument("--frames", type=Path, metavar="DIR",
-                     help="batch: every sub-folder of DIR holding a colour image, a raw depth and intrinsics "
-                          "(color.png|jpg, raw_depth.png|depth_raw.png|depth.png|depth.exr, camera.json|"
-                          "intrinsics.json); results in OUT/<sub-folder>/, finished frames are skipped on a rerun")
+    data = src.add_argument(
+        "--data", type=Path, metavar="DIR",
+        help="batch: every sub-folder of DIR holding a colour image, a raw depth and intrinsics (color.png|jpg, "
+             "raw_depth.png|depth_raw.png|depth.png|depth.npy, camera.json|intrinsics.json: a dataset of specdepth "
+             "generate --sensor or a folder of specdepth capture); results in OUT/<sub-folder>/, finished frames are "
+             "skipped on a rerun")
+    deprecated(src, data, "--frames")
     add_correction_options(p, overrides=True)
     p.add_argument("--scale-intrinsics", action="store_true",
                    help="rescale intrinsics given for another resolution to the depth's")
@@ -94,13 +72,7 @@ def add_correction_options(p: argparse.ArgumentParser, overrides: bool = False) 
         net.add_argument("--boundaries", type=Path, default=None,
                          help="use this depth-boundary probability (H,W PNG or .npy, 1 = boundary) instead of the "
                               "network's")
-    net.add_argument("--weights", type=Path, default=None,
-                     help="network weights (.safetensors or .onnx with its .json card; default: the shipped "
-                          "joint-unet-resnet18)")
-    net.add_argument("--network-scale", default="matched", metavar="S",
-                     help="resize the colour before the network: 'matched' (to the training camera's focal "
-                          "length; default), 'full' (as is) or a factor")
-    net.add_argument("--threads", type=int, default=None, help="CPU threads for the network (default: all)")
+    add_network_options(net)
     rem = p.add_argument_group("wrong-depth removal")
     rem.add_argument("--no-cleanup", action="store_true", help="skip wrong-depth removal (complete the raw depth as is)")
     rem.add_argument("--no-boundary-removal", action="store_true", help="skip removal step (a): depth on boundaries")
@@ -120,14 +92,34 @@ def add_correction_options(p: argparse.ArgumentParser, overrides: bool = False) 
     opt.add_argument("--lambda-data", type=float, default=1000.0, help="data weight lambda_D (default 1000)")
     opt.add_argument("--lambda-smooth", type=float, default=0.001, help="smoothness weight lambda_S (default 0.001)")
     opt.add_argument("--lambda-normal", type=float, default=1.0, help="normal weight lambda_N (default 1)")
-    opt.add_argument("--solver", choices=METHODS, default="multigrid",
+    opt.add_argument("--solver", default="multigrid", metavar="NAME",
                      help="multigrid (fast, default) or direct (exact sparse LU, slow)")
     opt.add_argument("--tolerance", type=float, default=1e-8, metavar="T",
                      help="multigrid stop: relative diagonally scaled residual (default 1e-8; 1e-7 was at most "
                           "0.06 mm from the exact minimiser in our tests and took 2-4 fewer iterations)")
 
 
+def add_network_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, weights: bool = True) -> None:
+    """--weights and --network-scale (with ``weights``) and --threads: which networks predict the
+    normals and boundaries, and how (complete, capture, evaluate, demo)."""
+    if weights:
+        p.add_argument("--weights", type=Path, default=None,
+                       help="network weights (.safetensors or .onnx with its .json card; default: the shipped "
+                            "joint-unet-resnet18)")
+        p.add_argument("--network-scale", default="matched", metavar="S",
+                       help="resize the colour before the network: 'matched' (to the training camera's focal "
+                            "length; default), 'full' (as is) or a factor")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for the network (default: all)")
+
+
 def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
+    from specdepth.depth.cleanup import CleanupConfig
+    from specdepth.depth.complete import METHODS
+    from specdepth.depth.energy import CompletionWeights
+    from specdepth.pipeline import CorrectionConfig
+
+    if args.solver not in METHODS:
+        raise InputError(f"--solver must be one of {', '.join(METHODS)}, got {args.solver!r}")
     try:
         cleanup = None if args.no_cleanup else CleanupConfig(
             remove_boundaries=not args.no_boundary_removal, boundary_threshold=args.boundary_threshold,
@@ -170,6 +162,11 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
     color uint8 (H, W, 3) RGB aligned with depth (H, W) metres; ``report`` holds what the caller
     knows about the inputs and is completed here (config, removal, solver, timings, coverage).
     """
+    from specdepth import __version__
+    from specdepth.cli.console import stage
+    from specdepth.pipeline import correct_frame
+    from specdepth.pipeline.outputs import write_frame_outputs
+
     message = f"correcting {depth.shape[1]}x{depth.shape[0]} depth ({config.solver} solver)"
     with stage(message) if not quiet else nullcontext():
         try:
@@ -193,47 +190,67 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
         return write_frame_outputs(out_dir, color, depth, result, intrinsics, report, truth=truth)
 
 
-def complete_files(files: FrameFiles, out_dir: Path, config: CorrectionConfig, depth_scale: float = 0.001,
-                   scale_intrinsics: bool = False, truth: np.ndarray | None = None,
-                   predictor: GuidancePredictor | None = None, quiet: bool = False) -> dict:
-    """Read one frame's files, correct it and write the output folder; returns the report.
+def read_files(files: dict[str, Path], out_dir: Path, depth_scale: float = 0.001, scale_intrinsics: bool = False,
+               quiet: bool = False) -> tuple[np.ndarray, np.ndarray, Intrinsics, np.ndarray | None, np.ndarray | None,
+                                             dict]:
+    """Check the output folder and read one frame's files (``files``: color, depth, intrinsics
+    and optionally normals, boundaries; each checked, InputError naming the file): (colour,
+    depth, intrinsics, normals or None, boundaries or None, report inputs)."""
+    from specdepth.io.intrinsics import load_intrinsics
+    from specdepth.cli.checks import check_has_depth, check_same_size, matching_intrinsics, prepare_output_dir
+    from specdepth.cli.console import stage
+    from specdepth.io import read_boundaries, read_color, read_depth, read_normals
+    from specdepth.pipeline.outputs import OUTPUT_FILES
 
-    Normals / boundaries not given as files are predicted with ``predictor`` (loaded here with
-    the shipped weights when None)."""
     if not depth_scale > 0:
         raise InputError(f"--depth-scale must be positive, got {depth_scale}")
-    prepare_output_dir(out_dir, files.paths(), OUTPUT_FILES)
+    prepare_output_dir(out_dir, list(files.values()), OUTPUT_FILES)
     t0 = time.perf_counter()
     with stage("reading inputs") if not quiet else nullcontext():
-        depth = read_depth(files.depth, depth_scale)
-        color = read_color(files.color)
-        check_same_size(depth.shape, files.depth, color.shape, files.color)
+        depth = read_depth(files["depth"], depth_scale)
+        color = read_color(files["color"])
+        check_same_size(depth.shape, files["depth"], color.shape, files["color"])
         normals = boundaries = None
-        if files.normals is not None:
-            normals = read_normals(files.normals)
-            check_same_size(depth.shape, files.depth, normals.shape, files.normals)
-        if files.boundaries is not None:
-            boundaries = read_boundaries(files.boundaries)
-            check_same_size(depth.shape, files.depth, boundaries.shape, files.boundaries)
-        intrinsics = matching_intrinsics(load_intrinsics(files.intrinsics), depth.shape, files.intrinsics,
+        if "normals" in files:
+            normals = read_normals(files["normals"])
+            check_same_size(depth.shape, files["depth"], normals.shape, files["normals"])
+        if "boundaries" in files:
+            boundaries = read_boundaries(files["boundaries"])
+            check_same_size(depth.shape, files["depth"], boundaries.shape, files["boundaries"])
+        intrinsics = matching_intrinsics(load_intrinsics(files["intrinsics"]), depth.shape, files["intrinsics"],
                                          scale_intrinsics)
-        check_has_depth(depth, files.depth)
-    t1 = time.perf_counter()
-    if predictor is None and (normals is None or boundaries is None):
-        predictor = load_guidance()
-    report = {"inputs": {name: str(p) for name, p in files.named().items()}, "depth_scale_m_per_unit": depth_scale,
-              "timings": {"read_inputs": round(t1 - t0, 4)}}
-    return correct_and_write(color, depth, intrinsics, out_dir, config, predictor, report, normals, boundaries,
-                             truth=truth, source=files.depth, quiet=quiet)
+        check_has_depth(depth, files["depth"])
+    report = {"inputs": {name: str(p) for name, p in files.items()}, "depth_scale_m_per_unit": depth_scale,
+              "timings": {"read_inputs": round(time.perf_counter() - t0, 4)}}
+    return color, depth, intrinsics, normals, boundaries, report
+
+
+def compile_kernels() -> None:
+    """Load the depth solver's compiled kernels before the first frame; when numba's cache holds
+    none (an install without its compile step) compile them, saying so once."""
+    from specdepth.cli.console import stage
+    from specdepth.depth import _kernels
+
+    if _kernels.cached():
+        _kernels.warm_up()
+        return
+    with stage("compiling the depth solver's kernels (once: later runs load them from numba's cache)"):
+        _kernels.warm_up()
 
 
 def load_guidance(weights: Path | None = None, scale: str | float = "matched",
                   threads: int | None = None) -> GuidancePredictor:
+    from specdepth.cli.console import stage
+    from specdepth.pipeline import GuidancePredictor
+
     with stage(f"loading the networks ({(weights or 'shipped weights')})"):
         return GuidancePredictor(weights, scale=scale, threads=threads)
 
 
 def print_summary(report: dict, out_dir: Path) -> None:
+    from specdepth.cli.console import console
+    from specdepth.pipeline.outputs import OUTPUT_FILES
+
     removal = report["removal"]
     if removal:
         counts = ", ".join(f"{k} {v}" for k, v in removal["pixels_removed"].items())
@@ -255,9 +272,9 @@ def print_summary(report: dict, out_dir: Path) -> None:
 def _input_mode(args: argparse.Namespace) -> str:
     files = args.color is not None or args.depth is not None
     modes = [name for name, given in (("files", files), ("bag", args.bag is not None),
-                                      ("frames", args.frames is not None)) if given]
+                                      ("frames", args.data is not None)) if given]
     if len(modes) != 1:
-        raise InputError("give one input: --color/--depth/--intrinsics, or --bag FILE, or --frames DIR")
+        raise InputError("give one input: --color/--depth/--intrinsics, or --bag FILE, or --data DIR")
     mode = modes[0]
     if mode == "files" and (args.color is None or args.depth is None or args.intrinsics is None):
         raise InputError("one frame from files needs --color, --depth and --intrinsics")
@@ -273,35 +290,45 @@ def _input_mode(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Every input is checked (files read, the .bag opened, the frame folders listed) before the
+    networks load."""
     mode = _input_mode(args)
     config = config_from_args(args)
     scale = network_scale_arg(args.network_scale)
-    if mode == "files":
-        files = FrameFiles(args.color, args.depth, args.intrinsics, args.normals, args.boundaries)
-        predictor = None
-        if args.normals is None or args.boundaries is None:
-            prepare_output_dir(args.output, files.paths(), OUTPUT_FILES)  # a bad -o fails before the load
-            predictor = load_guidance(args.weights, scale, args.threads)
-        report = complete_files(files, args.output, config, args.depth_scale, args.scale_intrinsics,
-                                predictor=predictor)
-        print_summary(report, args.output)
-        return 0
     if mode == "bag":
         return run_bag(args, config, scale)
-    return run_frames(args, config, scale)
+    if mode == "frames":
+        return run_frames(args, config, scale)
+    files = {name: getattr(args, name) for name in ("color", "depth", "intrinsics", "normals", "boundaries")
+             if getattr(args, name) is not None}  # normals / boundaries not given: predicted
+    color, depth, intrinsics, normals, boundaries, report = read_files(files, args.output, args.depth_scale,
+                                                                       args.scale_intrinsics)
+    compile_kernels()
+    predictor = None if normals is not None and boundaries is not None else load_guidance(args.weights, scale,
+                                                                                          args.threads)
+    report = correct_and_write(color, depth, intrinsics, args.output, config, predictor, report, normals, boundaries,
+                               source=files["depth"])
+    print_summary(report, args.output)
+    return 0
 
 
 def run_bag(args: argparse.Namespace, config: CorrectionConfig, scale: str | float) -> int:
+    from specdepth.cli.checks import check_has_depth, prepare_output_dir
+    from specdepth.cli.console import console, stage
     from specdepth.io.realsense import read_bag
+    from specdepth.io.jsonfile import write_json
+    from specdepth.pipeline.outputs import OUTPUT_FILES
 
+    require_extra("realsense", "reading a .bag")
     frames = None if args.all else ([args.frame] if args.frame is not None else 1)
     out = prepare_output_dir(args.output, [args.bag], OUTPUT_FILES)
-    predictor = load_guidance(args.weights, scale, args.threads)
     reports = []
     with stage(f"opening {args.bag}"):
         recording = read_bag(args.bag, frames=frames, temporal_filter=args.temporal_filter,
                              warmup_frames=args.warmup_frames)
     with recording:
+        compile_kernels()
+        predictor = load_guidance(args.weights, scale, args.threads)
         for frame in recording:
             frame_dir = prepare_output_dir(out / f"frame_{frame.index:06d}", [], ()) if args.all else out
             check_has_depth(frame.depth, f"{args.bag} frame {frame.index}")
@@ -329,12 +356,20 @@ def run_bag(args: argparse.Namespace, config: CorrectionConfig, scale: str | flo
 
 
 def run_frames(args: argparse.Namespace, config: CorrectionConfig, scale: str | float) -> int:
-    folders = frame_folders(args.frames, args.intrinsics)
+    from specdepth.cli.checks import prepare_output_dir
+    from specdepth.cli.console import console, progress_bar
+    from specdepth.cli.frame_sources import frame_folders, read_folder_frame
+    from specdepth.io.jsonfile import write_json
+    from specdepth.pipeline.outputs import OUTPUT_FILES
+
+    folders = frame_folders(args.data, args.intrinsics)
     out = prepare_output_dir(args.output, [], ())
-    if out.resolve() == args.frames.resolve():
+    if out.resolve() == args.data.resolve():
         raise InputError(f"{out}: the output folder is the input folder; choose another -o")
     todo = [f for f in folders if not _finished(out / f.name, f)]
-    console.print(f"{len(folders)} frames in {args.frames}; {len(folders) - len(todo)} already done")
+    console.print(f"{len(folders)} frames in {args.data}; {len(folders) - len(todo)} already done")
+    if todo:
+        compile_kernels()
     predictor = load_guidance(args.weights, scale, args.threads) if todo else None
     with progress_bar(len(todo), "correcting frames") as advance:
         for folder in todo:
@@ -355,6 +390,8 @@ def run_frames(args: argparse.Namespace, config: CorrectionConfig, scale: str | 
 
 def _finished(frame_out: Path, folder: FrameFolder) -> bool:
     """A frame counts as done when its report (the last file written) names the same inputs."""
+    from specdepth.io.jsonfile import read_json
+
     report_path = frame_out / "report.json"
     if not report_path.is_file():
         return False
@@ -366,6 +403,10 @@ def _finished(frame_out: Path, folder: FrameFolder) -> bool:
 
 
 def _batch_summary(out: Path, folders: list[FrameFolder]) -> dict:
+    import numpy as np
+
+    from specdepth.io.jsonfile import read_json
+
     reports = [read_json(out / f.name / "report.json", "a specdepth report") for f in folders]
     stages = ("networks", "removal", "optimisation", "total")
     return {"frames": [f.name for f in folders],

@@ -13,19 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import cv2
-import numpy as np
-
-from specdepth.cli.checks import prepare_output_dir
-from specdepth.cli.complete import correct_and_write, load_guidance
-from specdepth.cli.console import console, progress_bar
-from specdepth.eval.baselines import telea_fill
-from specdepth.eval.datasets import REGIONS, generator_sources
-from specdepth.eval.runner import region_metrics
-from specdepth.io.atomic import atomic_write
-from specdepth.io import read_depth
-from specdepth.jsonfile import write_json
-from specdepth.pipeline import CorrectionConfig, correct_depth
+from specdepth.cli.complete import add_network_options
 
 DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "demo"
 METHODS = (("raw", "raw D435"), ("telea", "Telea inpainting"), ("zhang_funkhouser", "Zhang & Funkhouser"),
@@ -39,12 +27,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "cleaned | completed | ground truth per frame) and OUT/metrics.json, and print "
                                    "the error against the truth beside the baselines.")
     p.add_argument("-o", "--output", type=Path, default=Path("demo_output"), help="output folder (default demo_output)")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads for the network (default: all)")
+    add_network_options(p, weights=False)
     p.set_defaults(run=run)
 
 
 def stack_figures(paths: list[Path], out: Path) -> None:
     """The per-frame comparison PNGs one above the other (padded white to the widest)."""
+    import cv2
+
+    from specdepth.io.atomic import atomic_write
+
     images = [cv2.imread(str(p), cv2.IMREAD_COLOR) for p in paths]
     width = max(im.shape[1] for im in images)
     rows = [cv2.copyMakeBorder(im, 0, 0, 0, width - im.shape[1], cv2.BORDER_CONSTANT, value=(255, 255, 255))
@@ -56,6 +48,10 @@ def stack_figures(paths: list[Path], out: Path) -> None:
 
 def mean_metrics(per_frame: list[dict]) -> dict:
     """method -> region -> metric: the mean over frames (NaN-free frames only)."""
+    import numpy as np
+
+    from specdepth.eval.datasets import REGIONS
+
     out: dict = {}
     for method, _ in METHODS:
         out[method] = {}
@@ -67,8 +63,19 @@ def mean_metrics(per_frame: list[dict]) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from specdepth.cli.checks import prepare_output_dir
+    from specdepth.cli.complete import compile_kernels, correct_and_write, load_guidance
+    from specdepth.cli.console import console, progress_bar
+    from specdepth.eval.baselines import telea_fill
+    from specdepth.eval.datasets import generator_sources
+    from specdepth.eval.runner import region_metrics
+    from specdepth.io import read_depth
+    from specdepth.io.jsonfile import write_json
+    from specdepth.pipeline import CorrectionConfig, correct_depth
+
     out = prepare_output_dir(args.output, [], ())
     sources = generator_sources(DEMO_DATA, dataset="demo")
+    compile_kernels()
     predictor = load_guidance(threads=args.threads)
     config = CorrectionConfig()
     per_frame, figures = [], []
@@ -100,6 +107,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_table(mean: dict, per_frame: list[dict]) -> None:
+    import numpy as np
+
+    from specdepth.cli.console import console
+    from specdepth.eval.datasets import REGIONS
+
     console.print("RMSE against ground truth, mm, mean over the 3 frames (raw: on its valid pixels):")
     console.print(f"  {'method':<20}" + "".join(f"{r:>10}" for r in REGIONS) + f"{'coverage':>10}")
     for method, label in METHODS:

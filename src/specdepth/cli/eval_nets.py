@@ -3,11 +3,11 @@ optionally, on ClearGrasp's real D435 frames (ground-truth normals).
 
 Normals: mean, median, % below 11.25/22.5/30 degrees, pooled over pixels and averaged per image.
 Boundaries: precision/recall/F1 at 2 px tolerance (threshold 0.5), ODS and OIS F. Definitions:
-:mod:`specdepth.eval.metrics`. ``.onnx`` weights run with ONNX Runtime (no PyTorch needed).
+:mod:`specdepth.metrics`. ``.onnx`` weights run with ONNX Runtime (no PyTorch needed).
 
 ``--task material``: the material network on datasets of ``specdepth generate --mode material``
 (``--data`` and each ``--extra-data``, e.g. held-out seeds and held-out shapes): MSE over the
-outputs and samples and MAE per parameter (thesis IV.3; :mod:`specdepth.material.metrics`).
+outputs and samples and MAE per parameter (thesis IV.3; :mod:`specdepth.metrics.material`).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from specdepth.cli.options import at_least, deprecated, require_extra, resolution
 from specdepth.errors import InputError
 
 
@@ -36,15 +37,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cleargrasp", type=Path, metavar="DIR",
                    help="ClearGrasp folder (N-transparent-rgb-img.jpg, N-normals.exr, N-mask.png)")
     p.add_argument("--cleargrasp-size", default="424x240", metavar="WxH",
-                   help="resize ClearGrasp frames to WxH before inference, or 'native' (default 424x240, the thesis' D435 "
-                        "stream)")
+                   help="resize ClearGrasp frames to WxH (or S, square) before inference, or 'native' (default 424x240, "
+                        "the thesis' D435 stream)")
     p.add_argument("--backend", choices=("auto", "torch", "onnx"), default="auto",
                    help="auto: ONNX Runtime for .onnx, PyTorch for .safetensors")
     p.add_argument("--bf16", action="store_true", help="PyTorch backend: bfloat16 autocast + channels_last")
     p.add_argument("--threads", type=int, default=None, metavar="T", help="inference threads")
-    p.add_argument("--max-samples", type=int, default=None, metavar="N", help="only the first N samples of --data")
+    count = p.add_argument("--count", type=int, default=None, metavar="N", help="only the first N samples of --data")
+    deprecated(p, count, "--max-samples")
     p.add_argument("--per-image", action="store_true", help="also write per-image rows into the JSON")
-    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write all results to this JSON file")
+    output = p.add_argument("-o", "--output", type=Path, default=None, metavar="JSON",
+                            help="write all results to this JSON file")
+    deprecated(p, output, "--json")
     p.add_argument("--examples", type=Path, default=None, metavar="PNG",
                    help="maps: also write a sheet of example predictions of --data (colour | true normals | predicted | "
                         "angle error | true boundaries | predicted probability)")
@@ -71,26 +75,25 @@ def _predictor(args):
 
 def run(args: argparse.Namespace) -> int:
     from specdepth.cli.console import console
-    from specdepth.jsonfile import write_json
+    from specdepth.io.jsonfile import write_json
 
     if args.task == "material":
         return run_material(args)
     if args.data is None and args.cleargrasp is None:
         raise InputError("give --data DIR and/or --cleargrasp DIR to evaluate on")
-    _check_output_file(args.json, "a JSON file path")
+    at_least(args.count, 1, "--count")
+    _check_output_file(args.output, "a JSON file path")
     _check_output_file(args.examples, "a PNG file path")
     if args.examples is not None and (args.data is None or args.examples_count < 1):
         raise InputError("--examples needs --data DIR and --examples-count >= 1")
     size = None
     if args.cleargrasp is not None and args.cleargrasp_size != "native":
-        from specdepth.nets.config import parse_resolution
-
-        size = parse_resolution(args.cleargrasp_size)
+        size = resolution(args.cleargrasp_size, "--cleargrasp-size")
     folders = None
     if args.data is not None:
         from specdepth.nets.samples import find_samples
 
-        folders = find_samples(args.data, None, args.max_samples)  # the folder is checked before loading networks
+        folders = find_samples(args.data, None, args.count)  # the folder is checked before loading networks
     predictor, outputs = _predictor(args)
     report: dict = {"weights": [str(p) for p in args.weights], "outputs": list(outputs)}
     if folders is not None:
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         from specdepth.nets.samples import find_samples
 
         task = "joint" if set(outputs) == {"normals", "boundary"} else ("normals" if "normals" in outputs else "boundaries")
-        folders = find_samples(args.data, task, args.max_samples)
+        folders = find_samples(args.data, task, args.count)
         from rich.progress import Progress
 
         with Progress(console=console, transient=True) as progress:
@@ -117,9 +120,9 @@ def run(args: argparse.Namespace) -> int:
 
         report["cleargrasp"] = evaluate_cleargrasp(predictor.predict, args.cleargrasp, size)
         _print_cleargrasp(console, report["cleargrasp"])
-    if args.json is not None:
-        write_json(args.json, report)
-        console.print(f"results: [bold]{args.json}[/bold]")
+    if args.output is not None:
+        write_json(args.output, report)
+        console.print(f"results: [bold]{args.output}[/bold]")
     return 0
 
 
@@ -192,19 +195,19 @@ def run_material(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from specdepth.cli.console import console
-    from specdepth.jsonfile import write_json
-    from specdepth.nets import require_torch
+    from specdepth.io.jsonfile import write_json
 
     datasets = ([args.data] if args.data is not None else []) + list(args.extra_data)
     if not datasets:
         raise InputError("give --data DIR (and optionally --extra-data DIR ...) to evaluate on")
-    _check_output_file(args.json, "a JSON file path")
+    at_least(args.count, 1, "--count")
+    _check_output_file(args.output, "a JSON file path")
     from specdepth.nets.material import find_material_samples
 
-    folders = {str(d): find_material_samples(d, args.max_samples) for d in datasets}  # checked before loading
-    require_torch("eval-nets --task material")
-    from specdepth.material.metrics import PARAMETERS
-    from specdepth.nets.material import MaterialPredictor
+    folders = {str(d): find_material_samples(d, args.count) for d in datasets}  # checked before loading
+    require_extra("train", "eval-nets --task material")
+    from specdepth.metrics.material import PARAMETERS
+    from specdepth.nets.material_predict import MaterialPredictor
     from specdepth.nets.material_train import evaluate_material
 
     report: dict = {"task": "material", "results": []}
@@ -219,7 +222,7 @@ def run_material(args: argparse.Namespace) -> int:
             table.add_row(predictor.name, path, str(m["samples"]), f"{m['mse']:.4f}",
                           *(f"{m['mae'][p]:.3f}" if p in m["mae"] else "—" for p in PARAMETERS))
     console.print(table)
-    if args.json is not None:
-        write_json(args.json, report)
-        console.print(f"results: [bold]{args.json}[/bold]")
+    if args.output is not None:
+        write_json(args.output, report)
+        console.print(f"results: [bold]{args.output}[/bold]")
     return 0

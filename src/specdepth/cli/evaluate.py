@@ -7,18 +7,14 @@ from __future__ import annotations
 import argparse
 import shlex
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-from specdepth import __version__
-from specdepth.cli.checks import prepare_output_dir
-from specdepth.cli.console import console, stage
-from specdepth.depth.cleanup import CleanupConfig
+from specdepth.cli.complete import add_network_options
+from specdepth.cli.options import at_least, deprecated
 from specdepth.errors import InputError
-from specdepth.eval.datasets import cleargrasp_sources, generator_sources
-from specdepth.eval.runner import Evaluator
-from specdepth.eval.suite import DatasetSpec, run_suite
-from specdepth.pipeline import CorrectionConfig
+
+if TYPE_CHECKING:
+    from specdepth.eval.suite import DatasetSpec
 
 REAL_KINDS = ("cleargrasp",)
 
@@ -35,25 +31,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="real frames with ground truth: 'cleargrasp DIR' (N-transparent-depth-img.exr raw, "
                         "N-opaque-depth-img.exr truth, N-mask.png, camera_intrinsics.yaml); repeatable")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="REPORT_DIR", help="report folder")
-    p.add_argument("--limit", type=int, default=None, metavar="N", help="only the first N frames of each dataset")
-    p.add_argument("--weights", type=Path, default=None,
-                   help="network weights (.safetensors or .onnx with its card; default: the shipped joint network)")
-    p.add_argument("--network-scale", default="matched", metavar="S",
-                   help="resize the colour before the network: 'matched' (training focal length; default), "
-                        "'full' or a factor")
+    count = p.add_argument("--count", type=int, default=None, metavar="N",
+                           help="only the first N frames of each dataset")
+    deprecated(p, count, "--limit")
+    add_network_options(p)
     p.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
                    help="boundary probability threshold of the removal (default: Otsu's)")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads for the network (default: all)")
     p.add_argument("--figures", type=int, default=3, metavar="N", help="figures for the first N frames of each dataset (default 3)")
     p.set_defaults(run=run)
 
 
 def _dataset_specs(args: argparse.Namespace) -> list[DatasetSpec]:
     """Every dataset's frames, listed (and their files checked) before anything is written."""
+    from specdepth.eval.datasets import cleargrasp_sources, generator_sources
+    from specdepth.eval.suite import DatasetSpec
+
     if not args.data and not args.real:
         raise InputError("nothing to evaluate: pass --data DIR and/or --real cleargrasp DIR")
-    if args.limit is not None and args.limit < 1:
-        raise InputError(f"--limit must be at least 1, got {args.limit}")
+    at_least(args.count, 1, "--count")
     if args.figures < 0:
         raise InputError(f"--figures must be 0 or more, got {args.figures}")
     specs: list[DatasetSpec] = []
@@ -68,12 +63,12 @@ def _dataset_specs(args: argparse.Namespace) -> list[DatasetSpec]:
 
     for root in args.data:
         name = unique(root.resolve().name or "data")
-        specs.append(DatasetSpec(name, "generator", root, generator_sources(root, name, args.limit)))
+        specs.append(DatasetSpec(name, "generator", root, generator_sources(root, name, args.count)))
     for kind, root in args.real:
         if kind not in REAL_KINDS:
             raise InputError(f"--real {kind}: unknown kind; supported: {', '.join(REAL_KINDS)}")
         name = unique(kind)
-        specs.append(DatasetSpec(name, kind, Path(root), cleargrasp_sources(root, name, args.limit)))
+        specs.append(DatasetSpec(name, kind, Path(root), cleargrasp_sources(root, name, args.count)))
     return specs
 
 
@@ -85,7 +80,7 @@ def command_line(args: argparse.Namespace) -> str:
     for kind, root in args.real:
         words += ["--real", kind, str(root)]
     words += ["-o", str(args.output)]
-    for option, value, default in (("--limit", args.limit, None), ("--weights", args.weights, None),
+    for option, value, default in (("--count", args.count, None), ("--weights", args.weights, None),
                                    ("--network-scale", args.network_scale, "matched"),
                                    ("--boundary-threshold", args.boundary_threshold, None),
                                    ("--figures", args.figures, 3)):
@@ -95,6 +90,17 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from specdepth import __version__
+    from specdepth.cli.checks import prepare_output_dir
+    from specdepth.cli.complete import compile_kernels, load_guidance, network_scale_arg
+    from specdepth.cli.console import console
+    from specdepth.depth.cleanup import CleanupConfig
+    from specdepth.eval.runner import Evaluator
+    from specdepth.eval.suite import run_suite
+    from specdepth.pipeline import CorrectionConfig
+
     specs = _dataset_specs(args)
     if args.output.exists() and not args.output.is_dir():
         raise InputError(f"{args.output}: the output folder is a file; pass a folder with -o")
@@ -102,10 +108,9 @@ def run(args: argparse.Namespace) -> int:
         config = CorrectionConfig(cleanup=CleanupConfig(boundary_threshold=args.boundary_threshold))
     except ValueError as err:
         raise InputError(f"--boundary-threshold: {err}") from None
-    from specdepth.pipeline import GuidancePredictor
-
-    with stage("loading the networks"):
-        predictor = GuidancePredictor(args.weights, scale=args.network_scale, threads=args.threads)
+    scale = network_scale_arg(args.network_scale)
+    compile_kernels()
+    predictor = load_guidance(args.weights, scale, args.threads)
     out_dir = prepare_output_dir(args.output, [], ())
     evaluator = Evaluator(predictor.predict, config, describe=predictor.describe())
     total = sum(len(s.sources) for s in specs)

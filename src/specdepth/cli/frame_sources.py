@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from specdepth.camera import Intrinsics, load_intrinsics
+from specdepth.camera import Intrinsics
+from specdepth.io.intrinsics import load_intrinsics
 from specdepth.cli.checks import check_has_depth, check_same_size, matching_intrinsics
 from specdepth.errors import InputError
 from specdepth.io import read_color, read_depth
@@ -41,7 +42,7 @@ def frame_folders(root: Path, intrinsics: Path | None = None) -> list[FrameFolde
     """The frame folders under ``root`` in name order; InputError when there is none or one lacks
     a colour image, a depth or (with no batch ``intrinsics``) its intrinsics."""
     if not root.is_dir():
-        raise InputError(f"{root}: not a folder; --frames takes a folder of frame folders")
+        raise InputError(f"{root}: not a folder; --data takes a folder of frame folders")
     if intrinsics is not None and not intrinsics.is_file():
         raise InputError(f"{intrinsics}: file not found; expected camera intrinsics (JSON or YAML)")
     folders = []

@@ -4,43 +4,31 @@ Sample ``i`` is drawn from (seed, i) only (:mod:`specdepth.scene.sampling`) and 
 noise seed from (seed, i) and a fixed thread count, so one command gives the same files whatever
 the worker count or the order: byte-identical, except that OpenImageDenoise (on by default) is
 not bit-exact across processes (measured at 256x256: at most 1 level on ~0.001 % of the colour
-pixels; --no-denoise colour is byte-identical) and normals are quantised to 1e-4. Each sample appears as ``OUT/<6-digit index>/`` only
-once complete (rendered into a temporary folder, then renamed); a run that is stopped leaves
-complete samples only, and the same command again renders only the missing ones.
-
-Workers are processes of the ``spawn`` context; each imports Blender once and takes indices from
-one shared queue. Blender's own console output is sent to /dev/null in the workers. With
-``--ray`` the workers are Ray actors instead (:mod:`specdepth.scene.distributed`), on this
-machine or a cluster, writing into the same (shared) output folder the same way.
+pixels; --no-denoise colour is byte-identical) and normals are quantised to 1e-4. Each sample
+appears as ``OUT/<6-digit index>/`` only once complete (rendered into a temporary folder, then
+renamed); a run that is stopped leaves complete samples only, and the same command again renders
+only the missing ones. The workers: :mod:`specdepth.cli.render_pool` (processes on this
+machine) or, with ``--ray``, :mod:`specdepth.scene.distributed` (Ray actors).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
-import queue
-import re
-import signal
 import sys
-import time
-import traceback
-from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from specdepth.cli.console import console
+from specdepth.cli.options import deprecated_positional, require_extra, required, resolution
 from specdepth.errors import InputError
-from specdepth.scene import HDRI_SUFFIXES, PRESET_NAMES, TEXTURE_SUFFIXES, SamplingSettings, custom, scan_asset_folder
-from specdepth.scene.dataset import MODES, dataset_settings, open_dataset
-from specdepth.scene.settings import MATERIAL_ENVIRONMENTS
-from specdepth.scene.worker import load_renderer, silence_output
+
+if TYPE_CHECKING:
+    from specdepth.scene import SamplingSettings
 
 DEFAULT_FOV_DEG = 40.0
-_POLL_S = 0.2
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    defaults = SamplingSettings()
     p = sub.add_parser(
         "generate", help="render a synthetic dataset (Blender), resumable and deterministic",
         description="Render COUNT synthetic samples into OUT/<6-digit index>/ (color.png, depth.exr, normals.exr, "
@@ -49,8 +37,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "(depth, mask, boundary and JSON byte-identical; colour too with --no-denoise, and within 1 level "
                     "on ~0.001 % of pixels with the denoiser, which is not bit-exact across processes; normals "
                     "within 1e-4). Stopped runs keep their complete samples; run the same command again to render the "
-                    "missing ones.")
-    p.add_argument("output", type=Path, metavar="OUT", help="dataset folder (created if needed)")
+                    "missing ones.", arguments=_arguments)
+    p.set_defaults(run=run)
+
+
+def _arguments(p: argparse.ArgumentParser) -> None:
+    """The options; their defaults and choices are the generator's own (:mod:`specdepth.scene`)."""
+    from specdepth.scene import HDRI_SUFFIXES, PRESET_NAMES, TEXTURE_SUFFIXES, SamplingSettings
+    from specdepth.scene.dataset import MODES
+    from specdepth.scene.settings import MATERIAL_ENVIRONMENTS
+
+    defaults = SamplingSettings()
+    output = p.add_argument("-o", "--output", type=Path, default=None, metavar="OUT",
+                            help="dataset folder (created if needed)")
+    deprecated_positional(p, output, "OUT")
     p.add_argument("--count", type=int, required=True, metavar="N", help="number of samples (indices 0 .. N-1)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="dataset seed (default 0)")
     p.add_argument("--mode", choices=MODES, default="depth",
@@ -59,8 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera", choices=PRESET_NAMES, default=None, metavar="PRESET",
                    help=f"camera preset: {', '.join(PRESET_NAMES)} (default {defaults.camera}); "
                         "or use --resolution/--fov")
-    p.add_argument("--resolution", default=None, metavar="WxH",
-                   help="custom centred pinhole camera of W x H pixels (instead of --camera)")
+    p.add_argument("--resolution", default=None, metavar="WxH|S",
+                   help="custom centred pinhole camera of W x H pixels, or S x S (instead of --camera)")
     p.add_argument("--fov", type=float, default=None, metavar="DEG",
                    help=f"horizontal field of view of the --resolution camera (default {DEFAULT_FOV_DEG:g})")
     p.add_argument("--samples", type=int, default=defaults.render_samples, metavar="SPP",
@@ -107,23 +107,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true",
                    help="write into a folder of other settings or another generator version (mixes datasets; "
                         "existing samples are never overwritten)")
-    p.set_defaults(run=run)
 
 
 def _camera(args: argparse.Namespace):
+    from specdepth.scene import SamplingSettings, custom
+
     if args.resolution is None:
         if args.fov is not None:
             raise InputError("--fov needs --resolution WxH (presets have a fixed field of view)")
         return args.camera or SamplingSettings().camera
     if args.camera is not None:
         raise InputError("give either --camera or --resolution, not both")
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.resolution)
-    if not m:
-        raise InputError(f"--resolution must look like 424x240, got {args.resolution!r}")
-    return custom(int(m[1]), int(m[2]), DEFAULT_FOV_DEG if args.fov is None else args.fov)
+    width, height = resolution(args.resolution)
+    return custom(width, height, DEFAULT_FOV_DEG if args.fov is None else args.fov)
 
 
 def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
+    from specdepth.scene import HDRI_SUFFIXES, TEXTURE_SUFFIXES, SamplingSettings, scan_asset_folder
+
     if args.count <= 0:
         raise InputError(f"--count must be positive, got {args.count}")
     if args.seed < 0:
@@ -161,185 +162,21 @@ def settings_from_args(args: argparse.Namespace) -> SamplingSettings:
                             color_stream=not getattr(args, "clean_color", False))
 
 
-# ---------------------------------------------------------------------------------------------
-# Worker processes
-
-
-def _worker(tasks, results, stop, out: str, mode: str, seed: int, settings: SamplingSettings) -> None:
-    """Render the indices taken from ``tasks`` until a None or ``stop``; report on ``results``.
-
-    Stopping happens between samples only: an exception raised by a signal handler during a
-    render lands in Cycles' Python callbacks, which swallow it. A sample in progress is
-    finished (or, if the parent kills the process, left as a temporary folder that the next
-    run removes)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which sets ``stop``
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    pid = os.getpid()
-    try:
-        silence_output()
-        render = load_renderer(mode, out, seed, settings)
-        results.put(("ready", None, pid))
-        while not stop.is_set():
-            index = tasks.get()
-            if index is None or stop.is_set():
-                break
-            results.put(("start", index, pid))
-            kind, info = render(index)
-            results.put((kind, index, pid if kind == "skip" else info))
-    except KeyboardInterrupt:
-        pass
-    except Exception:
-        results.put(("crash", None, traceback.format_exc()))
-
-
-@dataclass
-class RunResult:
-    rendered: list[int] = field(default_factory=list)
-    failed: dict[int, str] = field(default_factory=dict)
-    seconds: float = 0.0
-    interrupted: bool = False
-
-
-def _progress():
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
-    from rich.text import Text
-
-    class RateColumn(ProgressColumn):
-        def render(self, task):
-            n, t = task.fields.get("rendered", 0), task.elapsed or 0.0
-            return Text(f"{60.0 * n / t:.1f} samples/min" if n and t > 0 else "-- samples/min", style="cyan")
-
-    return Progress(TextColumn("[bold]rendering[/bold]"), BarColumn(), MofNCompleteColumn(), RateColumn(),
-                    TextColumn("ETA"), TimeRemainingColumn(), console=console, transient=False)
-
-
-def render_indices(out: Path, indices: list[int], total: int, mode: str, seed: int, settings: SamplingSettings,
-                   workers: int) -> RunResult:
-    """Render ``indices`` with ``workers`` spawned processes, showing progress of ``total``."""
-    import multiprocessing
-
-    result = RunResult()
-    if not indices:
-        return result
-    ctx = multiprocessing.get_context("spawn")
-    tasks, results, stop = ctx.Queue(), ctx.Queue(), ctx.Event()
-    tasks.cancel_join_thread()  # never block exit on unsent indices
-    for i in indices:
-        tasks.put(i)
-    n_workers = min(workers, len(indices))
-    for _ in range(n_workers):
-        tasks.put(None)
-    procs = [ctx.Process(target=_worker, args=(tasks, results, stop, str(out), mode, seed, settings), daemon=True)
-             for _ in range(n_workers)]
-    pending = set(indices)
-    in_flight: dict[int, int] = {}  # pid -> index
-    t0 = time.perf_counter()
-    progress = _progress()
-    try:
-        with progress:
-            task = progress.add_task("render", total=total, completed=total - len(indices), rendered=0)
-            for p in procs:
-                p.start()
-            while pending:
-                try:
-                    kind, index, info = results.get(timeout=_POLL_S)
-                except queue.Empty:
-                    dead = [p for p in procs if not p.is_alive()]
-                    for p in dead:
-                        lost = in_flight.pop(p.pid, None)
-                        if lost is not None and lost in pending:
-                            pending.discard(lost)
-                            result.failed[lost] = f"worker {p.pid} died (exit code {p.exitcode})"
-                    if len(dead) == len(procs):
-                        # a worker that died before taking its indices leaves them unrendered
-                        for i in sorted(pending):
-                            result.failed[i] = "no worker left to render it"
-                        pending.clear()
-                    continue
-                if kind == "start":
-                    in_flight[info] = index
-                elif kind in ("done", "skip", "fail"):
-                    pending.discard(index)
-                    for pid, i in list(in_flight.items()):
-                        if i == index:
-                            del in_flight[pid]
-                    if kind == "fail":
-                        result.failed[index] = info
-                    else:
-                        result.rendered.append(index) if kind == "done" else None
-                        progress.update(task, advance=1, rendered=len(result.rendered))
-                elif kind == "crash":
-                    result.failed[-1 - len(result.failed)] = info
-    except KeyboardInterrupt:
-        result.interrupted = True
-        stop.set()
-        console.print(f"[yellow]stopping:[/yellow] letting {len(in_flight)} render(s) in progress finish "
-                      "(Ctrl-C again to kill them; their temporary folders are removed by the next run)")
-        try:
-            for p in procs:
-                p.join()
-        except KeyboardInterrupt:
-            for p in procs:
-                p.kill()
-    finally:
-        stop.set()
-        for p in procs:
-            p.join(timeout=60)
-            if p.is_alive():
-                p.kill()
-                p.join()
-        tasks.close()
-        results.close()
-    result.seconds = time.perf_counter() - t0
-    return result
-
-
-def render_indices_ray(cluster, out: Path, indices: list[int], total: int, mode: str, seed: int,
-                       settings: SamplingSettings, dataset: dict, workers: int) -> RunResult:
-    """Render ``indices`` with ``workers`` Ray actors on ``cluster``, with the same progress and
-    result as :func:`render_indices`."""
-    from specdepth.scene.distributed import render_on_cluster
-
-    result = RunResult()
-    if not indices:
-        return result
-    t0 = time.perf_counter()
-    progress = _progress()
-    with progress:
-        task = progress.add_task("render", total=total, completed=total - len(indices), rendered=0)
-
-        def on_event(kind: str, index, info) -> None:
-            if kind == "fail":
-                result.failed[index] = info
-            elif kind in ("done", "skip"):
-                if kind == "done":
-                    result.rendered.append(index)
-                progress.update(task, advance=1, rendered=len(result.rendered))
-            elif kind == "warn":
-                progress.console.print(f"[yellow]warning:[/yellow] {info}")
-
-        def on_stop(in_flight: int) -> None:
-            progress.console.print(f"[yellow]stopping:[/yellow] letting {in_flight} render(s) in progress finish "
-                                   "(Ctrl-C again to kill them; their temporary folders are removed by the next run)")
-
-        result.interrupted = render_on_cluster(cluster, out, indices, mode, seed, settings, dataset, workers,
-                                               on_event, on_stop)
-    result.seconds = time.perf_counter() - t0
-    return result
-
-
 def _first_line_of_error(tb: str) -> str:
     lines = [line for line in tb.strip().splitlines() if line.strip()]
     return lines[-1] if lines else tb
 
 
 def run(args: argparse.Namespace) -> int:
+    from specdepth.scene.dataset import dataset_settings
+
+    required(args, "output", "-o/--output")
     settings = settings_from_args(args)
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("generate needs Blender as a Python module: pip install 'specdepth[render]'")
+    require_extra("render", "specdepth generate")
     ident = dataset_settings(args.mode, args.seed, settings)
     if args.ray is None:
         return _run(args, settings, ident, None)
+    require_extra("distributed", "--ray")
     from specdepth.scene.distributed import connect
 
     with connect(args.ray) as cluster:  # before the dataset: a bad address creates nothing
@@ -347,6 +184,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, settings: SamplingSettings, ident: dict, cluster) -> int:
+    from specdepth.cli.console import console
+    from specdepth.cli.render_pool import render_indices, render_indices_ray
+    from specdepth.scene.dataset import open_dataset
+
     with open_dataset(args.output, ident, force=args.force, count=args.count) as ds:
         todo = [i for i in ds.missing() if i < args.count]
         present = args.count - len(todo)

@@ -12,6 +12,7 @@ import argparse
 import time
 from pathlib import Path
 
+from specdepth.cli.options import deprecated, require_extra, required
 from specdepth.errors import InputError
 
 SHAPE_CHOICES = ("auto", "uv_sphere", "cube", "cylinder", "cone", "torus", "monkey", "rounded_box", "tube",
@@ -29,7 +30,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "the photo (so the object should be in the middle and not touch the borders). The mask used is "
                     "written as OUTDIR/mask.png: check it. Outputs: material.json, material.gltf, material.mtl, "
                     "mask.png, preview.png.")
-    p.add_argument("--image", type=Path, required=True, metavar="PHOTO", help="colour photo (PNG/JPEG, RGB)")
+    color = p.add_argument("--color", type=Path, default=None, metavar="PHOTO", help="colour photo (PNG/JPEG, RGB)")
+    deprecated(p, color, "--image")
     p.add_argument("--mask", type=Path, default=None, metavar="MASK",
                    help="object mask of the photo's size (PNG/JPEG; object = pixels >= 128)")
     p.add_argument("--depth", type=Path, default=None, metavar="DEPTH",
@@ -37,7 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "mask when there is no --mask")
     p.add_argument("--intrinsics", type=Path, default=None, metavar="J",
                    help="camera intrinsics JSON of the depth ({width, height, fx, fy, cx, cy}); needed with --depth")
-    p.add_argument("--depth-scale", type=float, default=0.001, metavar="S",
+    p.add_argument("--depth-scale", type=float, default=0.001, metavar="M",
                    help="metres per unit of a PNG depth (default 0.001)")
     p.add_argument("--weights", type=Path, default=None, metavar="W",
                    help="material network (.safetensors with its model card; default the shipped one)")
@@ -66,7 +68,7 @@ def _mask(args: argparse.Namespace, color):
     if args.depth is not None:
         if args.intrinsics is None:
             raise InputError("--depth needs --intrinsics J (the depth camera's intrinsics JSON)")
-        from specdepth.camera import load_intrinsics
+        from specdepth.io.intrinsics import load_intrinsics
         from specdepth.io import read_depth
 
         k = load_intrinsics(args.intrinsics)
@@ -79,7 +81,7 @@ def _mask(args: argparse.Namespace, color):
         return check_mask(mask_from_depth(depth, k, seed=args.seed), shape, f"{args.depth} (mask from depth)"), "depth"
     if args.intrinsics is not None:
         raise InputError("--intrinsics is used with --depth; give --depth too (or drop --intrinsics)")
-    return check_mask(mask_grabcut(color, seed=args.seed), shape, f"{args.image} (GrabCut mask)"), "grabcut"
+    return check_mask(mask_grabcut(color, seed=args.seed), shape, f"{args.color} (GrabCut mask)"), "grabcut"
 
 
 OUTPUT_FILES = ("material.json", "material.gltf", "material.mtl", "mask.png", "preview.png")
@@ -88,7 +90,7 @@ OUTPUT_FILES = ("material.json", "material.gltf", "material.mtl", "mask.png", "p
 def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse outputs that would overwrite an input, or a material.json that specdepth material did not write
     (a generated sample's ground truth)."""
-    inputs = {Path(p).resolve(): flag for flag, p in (("--image", args.image), ("--mask", args.mask),
+    inputs = {Path(p).resolve(): flag for flag, p in (("--color", args.color), ("--mask", args.mask),
                                                       ("--depth", args.depth), ("--intrinsics", args.intrinsics),
                                                       ("--weights", args.weights)) if p is not None}
     for name in OUTPUT_FILES:
@@ -109,13 +111,14 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    required(args, "color", "--color")
     import numpy as np
 
     from specdepth.cli.console import console
     from specdepth.io import write_color
     from specdepth.material.estimate import estimate_material, load_photo
     from specdepth.material.export import material_record, write_outputs
-    from specdepth.material.inputs import crop_preview
+    from specdepth.nets.material_inputs import crop_preview
     from specdepth.material.shape import shape_class
 
     out = args.output
@@ -127,17 +130,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--threads must be >= 1, got {args.threads}")
     _check_outputs(args)
     if not args.no_preview:
-        from specdepth.material.preview import require_blender
-
-        require_blender()
-    color = load_photo(args.image)
+        require_extra("render", "the preview render", instead="pass --no-preview")
+    color = load_photo(args.color)
     t0 = time.perf_counter()
     mask, source = _mask(args, color)
     mask_s = time.perf_counter() - t0
     est = estimate_material(color, mask, args.weights, args.outputs, args.threads)
     shape = shape_class(mask) if args.shape == "auto" else args.shape
     record = material_record(est.values, est.model, {
-        "inputs": {"image": str(args.image), "size": [int(color.shape[1]), int(color.shape[0])],
+        "inputs": {"image": str(args.color), "size": [int(color.shape[1]), int(color.shape[0])],
                    "mask": {"source": source, "file": str(args.mask) if args.mask else None, "pixels": int(mask.sum())}},
         "shape_class": shape, "seconds": {"mask": round(mask_s, 3), "network": round(est.seconds, 4)}})
     out.mkdir(parents=True, exist_ok=True)

@@ -1,27 +1,24 @@
 """``specdepth sensor``: (re)simulate the D435's raw depth of existing samples.
 
-``--scene-dir`` is one sample folder (``OUT/000012``) or a whole dataset (``OUT`` with
-``dataset.json``). Writes ``raw_depth.png`` (uint16 mm, aligned to ``color.png``) and
+``--data`` is a whole dataset (``OUT`` with ``dataset.json``) or one sample folder of it
+(``OUT/000012``). Writes ``raw_depth.png`` (uint16 mm, aligned to ``color.png``) and
 ``raw_depth.json`` into each sample folder (:mod:`specdepth.sensor.outputs`); ``--keep-ir``
 keeps the stereo level's ``ir_left.png`` / ``ir_right.png``. The sample's own files are never
-changed. A sample that already has ``raw_depth.png`` is skipped unless ``--overwrite``, so an
+changed. A sample that already has ``raw_depth.png`` is skipped unless ``--force``, so an
 interrupted dataset run continues where it stopped.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import re
 import sys
 import time
 from pathlib import Path
 
-from specdepth.cli.console import console
+from specdepth.cli.options import deprecated, require_extra, required
 from specdepth.errors import InputError
-from specdepth.scene.sample import REQUIRED_FILES
-from specdepth.sensor.outputs import LEVELS
 
 _SAMPLE_RE = re.compile(r"^\d{6}$")
 
@@ -33,17 +30,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "'rules' works from the ground-truth passes (fast, no Blender); 'stereo' rebuilds the scene in "
                     "Blender, renders the two IR views under the dot projector and stereo-matches them. Writes "
                     "raw_depth.png (uint16, 1 unit = 1 mm, 0 = no depth, aligned to color.png) and raw_depth.json "
-                    "into each sample folder.")
-    p.add_argument("--scene-dir", type=Path, required=True, metavar="SAMPLE",
-                   help="a sample folder (OUT/000012) or a dataset folder (all its samples)")
+                    "into each sample folder.", arguments=_arguments)
+    p.set_defaults(run=run)
+
+
+def _arguments(p: argparse.ArgumentParser) -> None:
+    from specdepth.sensor.outputs import LEVELS
+
+    data = p.add_argument("--data", type=Path, default=None, metavar="DIR",
+                          help="a dataset folder (all its samples) or one sample folder of it (OUT/000012)")
+    deprecated(p, data, "--scene-dir")
     p.add_argument("--level", choices=LEVELS, default="rules", help="simulation level (default rules)")
     p.add_argument("--keep-ir", action="store_true", help="also write ir_left.png and ir_right.png (stereo level)")
-    p.add_argument("--overwrite", action="store_true", help="replace existing raw_depth.png files")
-    p.set_defaults(run=run)
+    force = p.add_argument("--force", action="store_true", help="replace existing raw_depth.png files")
+    deprecated(p, force, "--overwrite")
 
 
 def sample_folders(path: Path) -> list[Path]:
     """The sample folders under ``path``: itself if it is one, else its 6-digit sub-folders."""
+    from specdepth.scene.sample import REQUIRED_FILES
+
     if not path.exists():
         raise InputError(f"{path}: no such folder; give a sample folder (OUT/000012) or a dataset folder")
     if not path.is_dir():
@@ -76,21 +82,22 @@ def _simulate_rules(folder: Path, keep_ir: bool) -> None:
 
 
 def _stereo_backend():
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("--level stereo renders IR views with Blender: pip install 'specdepth[render]' "
-                         "(or use --level rules)")
+    require_extra("render", "--level stereo (IR views rendered in Blender)", instead="use --level rules")
     from specdepth.scene.blender.render import resimulate_stereo
 
     return resimulate_stereo
 
 
 def run(args: argparse.Namespace) -> int:
+    from specdepth.cli.console import console
+
+    required(args, "data", "--data")
     if args.keep_ir and args.level != "stereo":
         raise InputError("--keep-ir needs --level stereo (only the stereo level renders IR images)")
-    folders = sample_folders(args.scene_dir)
-    todo = [f for f in folders if args.overwrite or not (f / "raw_depth.png").exists()]
+    folders = sample_folders(args.data)
+    todo = [f for f in folders if args.force or not (f / "raw_depth.png").exists()]
     simulate = _stereo_backend() if args.level == "stereo" else _simulate_rules
-    console.print(f"{args.level} level: {len(folders)} sample(s) in [bold]{args.scene_dir}[/bold], "
+    console.print(f"{args.level} level: {len(folders)} sample(s) in [bold]{args.data}[/bold], "
                   f"{len(folders) - len(todo)} already simulated, {len(todo)} to do")
     if not todo:
         return 0

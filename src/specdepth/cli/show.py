@@ -11,17 +11,18 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from specdepth.cli.console import console, stage
+from specdepth.cli.options import at_least, deprecated, deprecated_positional, required
 from specdepth.errors import InputError
-from specdepth.scene.dataset import present_indices, read_dataset, sample_dir
+
+if TYPE_CHECKING:
+    import numpy as np
 
 COLUMNS = ("colour", "depth", "normals", "boundary", "mask", "material class")
-#: RGB of each material class (specdepth.scene.material_class order: background, diffuse,
+#: RGB of each material class (specdepth.truth order: background, diffuse,
 #: specular, transparent).
-CLASS_RGB = np.array([[0, 0, 0], [150, 150, 150], [255, 140, 0], [0, 220, 255]], np.uint8)
+CLASS_RGB = ((0, 0, 0), (150, 150, 150), (255, 140, 0), (0, 220, 255))
 PANEL_IN = 1.8
 
 
@@ -29,14 +30,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("show", help="contact sheet of a generated dataset (colour, depth, normals, boundary, mask, material class)",
                        description="Write a PNG with one row per sample of a dataset made by `specdepth generate`: "
                                    "colour, depth (own range per sample), normals, boundaries, instance mask and material class.")
-    p.add_argument("dataset", type=Path, metavar="OUT", help="dataset folder")
-    p.add_argument("--n", type=int, default=16, metavar="N", help="number of samples, lowest indices first (default 16)")
+    data = p.add_argument("--data", type=Path, default=None, metavar="DIR", help="dataset folder")
+    deprecated_positional(p, data, "DIR")
+    count = p.add_argument("--count", type=int, default=16, metavar="N",
+                           help="number of samples, lowest indices first (default 16)")
+    deprecated(p, count, "--n")
     p.add_argument("--start", type=int, default=0, metavar="I", help="first sample index to show (default 0)")
-    p.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="PNG", help="PNG file to write")
     p.set_defaults(run=run)
 
 
 def _mask_rgb(ids: np.ndarray) -> np.ndarray:
+    import numpy as np
     from matplotlib import colormaps
 
     table = (colormaps["tab20"](np.arange(20))[:, :3] * 255 + 0.5).astype(np.uint8)
@@ -48,6 +53,8 @@ def _mask_rgb(ids: np.ndarray) -> np.ndarray:
 def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]:
     """(the RGB uint8 panels of COLUMNS, plus the raw depth's with ``raw``, depth-range label)
     of one sample folder."""
+    import numpy as np
+
     from specdepth.io import normals_to_rgb, read_depth
     from specdepth.scene.sample import read_sample
     from specdepth.viz import colorize_depth, depth_range
@@ -58,7 +65,7 @@ def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]
               normals_to_rgb(s["normals"]),
               np.repeat(s["boundary"][..., None], 3, axis=2),
               _mask_rgb(s["mask"]),
-              CLASS_RGB[np.minimum(s["material_class"], len(CLASS_RGB) - 1)]]
+              np.array(CLASS_RGB, np.uint8)[np.minimum(s["material_class"], len(CLASS_RGB) - 1)]]
     if raw:
         path = folder / "raw_depth.png"
         raw_depth = read_depth(path) if path.exists() else np.zeros_like(s["depth"])
@@ -67,6 +74,7 @@ def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]
 
 
 def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
+    from specdepth.scene.dataset import sample_dir
     from specdepth.viz.figures import plt, save_figure
 
     raw = any((sample_dir(dataset, i) / "raw_depth.png").exists() for i in indices)
@@ -90,12 +98,15 @@ def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out: Path = args.dataset
+    from specdepth.cli.console import console, stage
+    from specdepth.scene.dataset import present_indices, read_dataset
+
+    required(args, "data", "--data")
+    out: Path = args.data
     if not out.is_dir():
         raise InputError(f"{out}: {'not a folder' if out.exists() else 'folder not found'}; pass a dataset folder "
                          "made by specdepth generate")
-    if args.n <= 0:
-        raise InputError(f"--n must be positive, got {args.n}")
+    at_least(args.count, 1, "--count")
     if args.start < 0:
         raise InputError(f"--start must not be negative, got {args.start}")
     if args.output.suffix.lower() != ".png":
@@ -105,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.output.parent.is_dir():
         raise InputError(f"{args.output.parent}: folder not found for the contact sheet")
     read_dataset(out)  # a broken dataset.json is a one-line error; a missing one is fine
-    indices = [i for i in present_indices(out) if i >= args.start][: args.n]
+    indices = [i for i in present_indices(out) if i >= args.start][: args.count]
     if not indices:
         raise InputError(f"{out}: no sample folders (000000, 000001, ...){' from index ' + str(args.start) if args.start else ''}")
     with stage(f"contact sheet of {len(indices)} sample(s)"):

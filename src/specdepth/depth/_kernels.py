@@ -5,6 +5,9 @@ loops need no bounds checks (those made them ~8x slower). Couplings into the gho
 and ghost values of x stay 0. ``east[v, u]`` couples (v, u) with (v, u+1), ``south[v, u]``
 couples (v, u) with (v+1, u). Large grids run in parallel over rows; coarse grids use the
 serial twins (starting threads costs more than the work there).
+
+Compiling them all takes tens of seconds; ``python -m specdepth.depth._kernels`` (run by ``make``'s
+install step) fills numba's cache so that a first run only loads them (:func:`warm_up`).
 """
 
 from __future__ import annotations
@@ -138,25 +141,23 @@ residual_restrict_ser, prolong_add_ser = _make_transfer(False)
 
 
 @nb.njit(parallel=True, fastmath=True, **_OPTS)
-def dot(a, b):
-    """a . b over the interior."""
+def dot(a, b, weight=None):
+    """a . b over the interior; with ``weight``, sum(a * b * weight). (numba compiles the two
+    forms apart: the ``is None`` test is resolved at compile time.)"""
     h, w = a.shape
     s = 0.0
     for v in nb.prange(1, h - 1):
         for u in range(1, w - 1):
-            s += a[v, u] * b[v, u]
+            if weight is None:
+                s += a[v, u] * b[v, u]
+            else:
+                s += a[v, u] * b[v, u] * weight[v, u]
     return s
 
 
-@nb.njit(parallel=True, fastmath=True, **_OPTS)
 def scaled_norm2(r, inv_diag):
     """sum(r^2 / diag) over the interior: the residual in the diagonal scaling."""
-    h, w = r.shape
-    s = 0.0
-    for v in nb.prange(1, h - 1):
-        for u in range(1, w - 1):
-            s += r[v, u] * r[v, u] * inv_diag[v, u]
-    return s
+    return dot(r, r, inv_diag)
 
 
 @nb.njit(parallel=True, fastmath=True, **_OPTS)
@@ -458,3 +459,72 @@ def island_system(diag, east, south, x, b, pixels):
         rhs[m] = r
         indptr[m + 1] = nnz
     return indptr, indices[:nnz], data[:nnz], rhs
+
+
+# ---------------------------------------------------------------------------------------------
+# Compiling ahead of the first frame
+
+
+def _public_kernels() -> list:
+    return [f for name, f in globals().items() if isinstance(f, nb.core.registry.CPUDispatcher)
+            and not name.startswith("_")]
+
+
+def cached() -> bool:
+    """Whether numba's on-disk cache holds every kernel for this source, numba and CPU (so a
+    first call loads rather than compiles). True when numba's cache cannot be inspected."""
+    try:
+        for kernel in _public_kernels():
+            magic = kernel.targetctx.codegen().magic_tuple()
+            if not any(key[1] == magic for key in kernel._cache._cache_file._load_index()):
+                return False
+    except (AttributeError, IndexError, TypeError):  # numba's internals differ: make no claim
+        return True
+    return True
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel for the argument types the solver
+    passes: float64 operators and CG vectors, float32 cycle arrays, Python floats and ints."""
+    f8, f4 = np.float64, np.float32
+    z8 = lambda *shape: np.zeros(shape, f8)  # noqa: E731
+    one8, one4 = np.ones((6, 6), f8), np.ones((6, 6), f4)
+    zero4 = lambda *shape: np.zeros(shape, f4)  # noqa: E731
+    normals = np.zeros((4, 4, 3), f4)
+    normals[..., 2] = -1.0
+    diag, east, south, rhs = z8(4, 4), z8(4, 4), z8(4, 4), z8(4, 4)
+    assemble(np.ones((4, 4), f4), normals, zero4(4, 4), True, 1.0, 1.0, 1.5, 1.5, 1.0, 1.0, 1.0, 3.0,
+             diag, east, south, rhs)
+    x8, r8 = z8(6, 6), z8(6, 6)
+    for residual, matvec_dot, gauss_seidel, residual_restrict, prolong_add in (
+            (residual_par, matvec_dot_par, gauss_seidel_par, residual_restrict_par, prolong_add_par),
+            (residual_ser, matvec_dot_ser, gauss_seidel_ser, residual_restrict_ser, prolong_add_ser)):
+        residual(one8, z8(6, 6), z8(6, 6), x8, one8, r8)
+        matvec_dot(one8, z8(6, 6), z8(6, 6), one8, z8(6, 6))
+        gauss_seidel(one4, zero4(6, 6), zero4(6, 6), zero4(6, 6), one4, 0, 1)
+        residual_restrict(one4, zero4(6, 6), zero4(6, 6), zero4(6, 6), one4, zero4(4, 4))
+        prolong_add(zero4(4, 4), zero4(6, 6), 1.0)
+    cdiag = z8(4, 4)
+    coarsen(one8, z8(6, 6), z8(6, 6), cdiag, z8(4, 4), z8(4, 4))
+    factor, jacobi = z8(4, 4), z8(4)
+    coarse_factor(cdiag, z8(4, 4), z8(4, 4), factor, jacobi)
+    cholesky_solve(factor, np.ones(4), z8(4))
+    dot(one8, one8)
+    scaled_norm2(one8, one8)
+    cg_update(1.0, z8(6, 6), z8(6, 6), x8, r8, one8)
+    xpby(z8(6, 6), 1.0, z8(6, 6))
+    observed = np.zeros((6, 6), np.bool_)
+    observed[1, 1] = True
+    pixels, _, _ = find_islands(one8, -0.5 * one8, -0.5 * one8, observed, 1e-4, 1)
+    island_system(one8, -0.5 * one8, -0.5 * one8, x8, one8, pixels)
+    nearest_fill(one8, z8(6, 6))
+
+
+if __name__ == "__main__":  # python -m specdepth.depth._kernels: fill the cache at install time
+    import time
+
+    from specdepth.depth import _kernels as installed  # the importable module, not this __main__ copy
+
+    start = time.perf_counter()
+    installed.warm_up()
+    print(f"specdepth: the depth solver's kernels are compiled and cached ({time.perf_counter() - start:.1f} s)")

@@ -5,8 +5,8 @@ released depth2depth: lambda_D = 1000, lambda_S = 0.001, lambda_N = 1 by default
 weight (1 - p)^3). Two solvers of the same normal equations:
 
 - ``"multigrid"`` (default): flexible CG preconditioned by an aggregation multigrid V-cycle,
-  warm-started from a nearest-neighbour fill, with exact sub-solves for the regions only the
-  smoothness term holds (see :mod:`specdepth.depth.multigrid`); ~0.04 s at 424x240.
+  warm-started from an approximate nearest-neighbour fill, with exact sub-solves for the regions
+  only the smoothness term holds (see :mod:`specdepth.depth.multigrid`); fast (docs/depth/notes.md).
 - ``"direct"``: the exact minimiser by sparse LU (SuperLU); the reference, seconds.
 """
 
@@ -60,9 +60,11 @@ def _has_normal_rows(normals: np.ndarray, boundary: np.ndarray | None) -> np.nda
     return rows if boundary is None else rows & (boundary < 1.0)
 
 
-def nearest_fill(depth: np.ndarray) -> np.ndarray:
-    """Every unobserved pixel takes the depth of (approximately) the nearest observed one:
-    float64 (H, W), the solver's warm start."""
+def approximate_nearest_warm_start(depth: np.ndarray) -> np.ndarray:
+    """The solver's warm start: every unobserved pixel takes the depth of approximately the
+    nearest observed one (a 3x3 chamfer propagation), float64 (H, W). Not the ground-truth rule
+    :func:`specdepth.truth.fill_nearest` (exact Euclidean distance), which takes several times
+    longer for no gain here: the solver reaches the same depth in as many iterations from either."""
     from specdepth.depth import _kernels
 
     out = np.empty(depth.shape)
@@ -106,7 +108,7 @@ def complete_depth(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray 
         x = solve_direct(system)
         t2 = time.perf_counter()
         return CompletionResult(x.astype(np.float32), method, t2 - t0, timings={"assemble": t1 - t0, "solve": t2 - t1})
-    x0 = nearest_fill(depth)
+    x0 = approximate_nearest_warm_start(depth)
     solver = _solvers.setdefault(system.shape, MultigridPCG())
     x, info = solver.solve(system, x0, tol=tol, max_iter=max_iter)
     t2 = time.perf_counter()

@@ -4,8 +4,7 @@ One unknown per pixel, the planar depth d (metres). The released solver writes o
 least-squares row per equation; the weights multiply residuals, so they act squared:
 
 - data, for each observed pixel p:               lambda_D * (d_p - d0_p)
-- smoothness, for each pixel p and each 4-neighbour q (so every edge twice):
-                                                  lambda_S * (d_q - d_p)
+- smoothness, for each pixel p and 4-neighbour q (every edge twice): lambda_S * (d_q - d_p)
 - normal, for each pixel p whose normal faces the camera (n_z < 0 in the OpenCV frame) and
   each 4-neighbour q:                             w_p * <P_q - P_p, N_p>
   with P = d * ray (ray = ((u - cx)/fx, (v - cy)/fy, 1)), tangent vectors not normalised (so the
@@ -13,8 +12,7 @@ least-squares row per equation; the weights multiply residuals, so they act squa
   default (ClearGrasp's weighting of the boundary probability).
 
 ``assemble_rows`` builds the tall A row by row as depth2depth does: it is the definition.
-``assemble_stencil`` builds the normal equations A^T A d = A^T b directly as a 5-point stencil
-(10-20x faster than forming the tall A, then compiled), and is tested against it.
+``assemble_stencil`` builds A^T A d = A^T b directly as a 5-point stencil (far cheaper), tested against it.
 """
 
 from __future__ import annotations

@@ -3,21 +3,16 @@
 Why this solver: the depth-completion system is a 5-point stencil on the image grid whose
 2x2-aggregated Galerkin coarsening is again a 5-point stencil, so the whole hierarchy costs
 about 4/3 of the fine grid. Red-black Gauss-Seidel smooths; the coarse correction is scaled up
-(piecewise-constant aggregation under-corrects smooth errors by about half; 1.8 halved the
-iterations); the coarsest grid (at most 160 pixels) is solved by dense Cholesky. The cycle
-runs in float32 (it is memory-bound and need not be exact) while CG stays in float64, hence
-flexible CG. A K-cycle (Krylov-accelerated coarse corrections, as in AGMG) was tried: it cut
-iterations at 1280x720 (sparse data 43 -> 18) but cost more time than it saved on typical
-frames at every size, so it is not used.
+(piecewise-constant aggregation under-corrects smooth errors by about half); the coarsest grid
+(at most 160 pixels) is solved by dense Cholesky. The cycle runs in float32 (it is memory-bound
+and need not be exact) while CG stays in float64, hence flexible CG.
 
 Convergence is judged on the diagonally scaled residual relative to the right-hand side, with
 a tight default (1e-8): the diagonal spans ~1e-6 (smoothness only) to 1e6 (observed pixels).
 "Islands" -- regions joined to the observed depth only by the weak smoothness term, such as an
-object cut off by its boundary inside a hole, or a few boundary pixels -- have modes that CG
-finds last and that the residual barely shows (a residual of 1e-7 was still 174 mm from the
-exact minimiser; a 15-pixel island was 8 mm off at 1e-11): they are found by a union-find on
-the strong couplings, and each island's own sub-system is solved exactly with the rest held
-fixed (it barely moves the rest), then CG re-converges.
+object cut off by its boundary inside a hole -- have modes that CG finds last and the residual
+barely shows: they are found by a union-find on the strong couplings and each is solved exactly
+with the rest held fixed, then CG re-converges. The alternatives tried: docs/depth/notes.md.
 """
 
 from __future__ import annotations
@@ -171,8 +166,8 @@ class MultigridPCG:
 
     def _solve_islands(self, pixels: np.ndarray, x: np.ndarray, b: np.ndarray, factor=None):
         """x_I = A_II^-1 (b_I - A_IO x_O) over all island pixels, by sparse LU (islands are small
-        next to the image: 10,520 pixels for a 40 % hole at 1280x720; Jacobi scaling for the
-        1e-6..1e6 diagonal). A_II is the same every round: pass back the returned factor."""
+        next to the image; Jacobi scaling for the 1e-6..1e6 diagonal). A_II is the same every
+        round: pass back the returned factor."""
         top = self._levels[0]
         indptr, indices, data, rhs = k.island_system(top.diag64, top.east64, top.south64, x, b, pixels)
         if factor is None:

@@ -7,14 +7,12 @@ float32 (H, W) metres.
   uint16 millimetres (``cv2.inpaint`` on float32 metres returns garbage on OpenCV 4.11 here,
   DESIGN.md).
 - :func:`nearest_fill`: each hole takes the depth of the nearest pixel with depth
-  (:func:`specdepth.eval.sensor_stats.fill_nearest`, exact Euclidean distance).
-- :func:`joint_bilateral_fill`: colour-guided propagation. Passes grow the known depth into
-  the holes ``radius_px`` pixels at a time; a hole pixel on the front takes the mean of the known
-  depths within ``radius_px``, weighted by a spatial Gaussian and a Gaussian of the CIELAB
-  colour difference (a joint/cross bilateral filter restricted to known pixels, as in
-  Kopf et al.'s joint bilateral upsampling), and a pixel whose known neighbours all differ in
-  colour waits a pass, so depth spreads along surfaces of one colour rather than across colour
-  edges.
+  (:func:`specdepth.truth.fill_nearest`, exact Euclidean distance).
+- :func:`joint_bilateral_fill`: colour-guided propagation, ``radius_px`` pixels a pass: a hole
+  pixel on the front takes the mean of the known depths within ``radius_px``, weighted by a
+  spatial Gaussian and a Gaussian of the CIELAB colour difference (a joint bilateral filter on
+  known pixels, as Kopf et al.'s upsampling); one whose known neighbours all differ in colour
+  waits a pass, so depth spreads along surfaces of one colour, not across colour edges.
 """
 
 from __future__ import annotations
@@ -23,7 +21,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from specdepth.eval.sensor_stats import fill_nearest
+from specdepth.truth import as_depth, fill_nearest
 
 TELEA_RADIUS_PX = 5.0
 JBF_RADIUS_PX = 3
@@ -32,17 +30,10 @@ JBF_SIGMA_COLOR = 10.0  # CIELAB units (L in 0..100)
 JBF_MIN_SIMILARITY = 0.1
 
 
-def _raw(depth: np.ndarray) -> np.ndarray:
-    depth = np.asarray(depth, dtype=np.float64)
-    if depth.ndim != 2:
-        raise ValueError(f"depth must be (H, W) metres, got shape {depth.shape}")
-    return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
-
-
 def telea_fill(depth: np.ndarray, radius_px: float = TELEA_RADIUS_PX) -> np.ndarray:
     """OpenCV Telea inpainting of the holes (depth == 0), in uint16 millimetres (depths beyond
     65.535 m are clipped). ``radius_px``: the inpainting neighbourhood. float32 (H, W) metres."""
-    z = _raw(depth)
+    z = as_depth(depth)
     holes = z == 0
     if not holes.any() or holes.all():
         return z.astype(np.float32)
@@ -54,7 +45,7 @@ def telea_fill(depth: np.ndarray, radius_px: float = TELEA_RADIUS_PX) -> np.ndar
 
 def nearest_fill(depth: np.ndarray) -> np.ndarray:
     """Each hole takes the depth of the nearest pixel with depth; float32 (H, W) metres."""
-    return fill_nearest(_raw(depth)).astype(np.float32)
+    return fill_nearest(as_depth(depth)).astype(np.float32)
 
 
 def _disc_offsets(radius_px: int) -> list[tuple[int, int]]:
@@ -84,7 +75,7 @@ def joint_bilateral_fill(depth: np.ndarray, color: np.ndarray, radius_px: int = 
         float32 (H, W) metres: raw depth where it was given, every hole filled (all zeros when
         ``depth`` has no depth at all).
     """
-    z = _raw(depth)
+    z = as_depth(depth)
     if color.shape[:2] != z.shape or color.ndim != 3 or color.dtype != np.uint8:
         raise ValueError(f"color must be uint8 (H, W, 3) of the depth's size {z.shape}, got {color.dtype} {color.shape}")
     known = z > 0

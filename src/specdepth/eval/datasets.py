@@ -1,44 +1,33 @@
 """Evaluation frames: colour, raw depth, ground truth and the regions the metrics are taken over.
 
-Two sources, one :class:`EvalFrame` each frame:
+Two sources, one :class:`EvalFrame` each frame: a generator dataset (``specdepth generate ...
+--sensor``: the sample parts of :data:`GENERATOR_PARTS`, :mod:`specdepth.scene.sample`), and
+ClearGrasp's real D435 frames (:mod:`specdepth.io.cleargrasp`: raw depth, the truth of painted
+copies of the glasses, their mask and normals). Regions (bool (H, W), always inside "pixels with
+truth", truth > 0): ``all``, every pixel with truth; ``objects``, object pixels (mask id > 0;
+ClearGrasp: the glasses' mask); ``specular``, pixels of specular objects, defined once by
+:func:`is_specular` (ClearGrasp: the glasses, all transparent); ``holes``, pixels where the raw
+depth had no depth (raw = 0).
 
-- a generator dataset (``specdepth generate ... --sensor``): per sample folder ``color.png``,
-  ``raw_depth.png`` (uint16 mm, the simulated D435, 0 = no depth), ``depth.exr`` (truth, planar
-  metres), ``mask.png`` (instance ids = the objects' ``pass_index``, 0 = table/background),
-  ``normals.exr``, ``boundary.png``, ``camera.json`` and ``scene.json`` (the materials);
-- ClearGrasp's real D435 frames (``N-transparent-rgb-img.jpg``, raw ``N-transparent-depth-img.exr``,
-  truth ``N-opaque-depth-img.exr`` = the same scene with painted copies of the glasses,
-  ``N-mask.png`` the glasses, ``N-normals.exr``, one ``camera_intrinsics.yaml``).
-
-Regions (bool (H, W), always inside "pixels with truth", truth > 0):
-
-- ``all``: every pixel with truth;
-- ``objects``: object pixels (mask id > 0; ClearGrasp: the glasses' mask);
-- ``specular``: pixels of specular objects, defined once by :func:`is_specular` (ClearGrasp: the
-  glasses, all transparent);
-- ``holes``: pixels where the raw depth had no depth (raw = 0).
-
-Ground-truth guidance for the oracle: the generator's ``normals.exr`` and ``boundary.png``;
-for ClearGrasp its ``N-normals.exr`` and the discontinuities of the truth depth (4-neighbours
-whose depth differs by more than :data:`specdepth.eval.sensor_stats.REL_JUMP`, as the
-generator's boundaries), since ClearGrasp ships no boundary maps.
+Ground-truth guidance for the oracle: the generator's normals and boundaries; for ClearGrasp its
+``N-normals.exr`` and the discontinuities of the truth depth (:func:`specdepth.truth.discontinuities`,
+as the generator's boundaries), since ClearGrasp ships no boundary maps.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from specdepth.camera import Intrinsics, load_intrinsics
-from specdepth.camera.intrinsics import intrinsics_from_dict
+from specdepth.camera import Intrinsics
+from specdepth.io.intrinsics import load_intrinsics
+from specdepth.io.intrinsics import intrinsics_from_dict
 from specdepth.errors import InputError
-from specdepth.io import read_color, read_depth, read_normals
-from specdepth.jsonfile import read_json
+from specdepth.io import cleargrasp
+from specdepth.io.color import read_color
 
 REGIONS = ("all", "objects", "specular", "holes")
 
@@ -49,10 +38,10 @@ REGIONS = ("all", "objects", "specular", "holes")
 #: highlights or reflections that the D435's stereo matching gets wrong.
 SPECULAR_MAX_ROUGHNESS = 0.3
 
-GENERATOR_FILES = ("color.png", "raw_depth.png", "depth.exr", "mask.png", "normals.exr", "boundary.png",
-                   "camera.json", "scene.json")
-_CLEARGRASP_RE = re.compile(r"^(\d+)-transparent-rgb-img\.jpg$")
-_CLEARGRASP_PARTS = ("transparent-rgb-img.jpg", "transparent-depth-img.exr", "opaque-depth-img.exr", "mask.png")
+#: The sample parts (:data:`specdepth.scene.sample.FILES`) evaluation reads.
+GENERATOR_PARTS = ("color", "raw_depth", "depth", "mask", "normals", "boundary", "camera", "scene")
+#: The files of a ClearGrasp frame evaluation needs (N-normals.exr is optional).
+_CLEARGRASP_PARTS = (cleargrasp.COLOR, cleargrasp.RAW, cleargrasp.TRUTH, cleargrasp.MASK)
 
 
 @dataclass
@@ -97,18 +86,6 @@ def make_regions(raw: np.ndarray, truth: np.ndarray, objects: np.ndarray, specul
             "holes": has_truth & ~(raw > 0)}
 
 
-def _check_folder(root: Path, what: str) -> None:
-    if not root.is_dir():
-        raise InputError(f"{root}: {'not a folder' if root.exists() else 'folder not found'}; pass {what}")
-
-
-def _read_gray(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise InputError(f"{path}: not readable as an image")
-    return image if image.ndim == 2 else image[..., 0]
-
-
 def _same_size(shape: tuple[int, ...], reference: tuple[int, int], path: Path, reference_name: str) -> None:
     if tuple(shape[:2]) != tuple(reference):
         raise InputError(f"{path}: size {shape[1]}x{shape[0]} differs from {reference_name} "
@@ -122,52 +99,46 @@ def _same_size(shape: tuple[int, ...], reference: tuple[int, int], path: Path, r
 def generator_sources(root: str | Path, dataset: str | None = None, limit: int | None = None) -> list[FrameSource]:
     """The sample folders of a generator dataset with simulated raw depth, in index order
     (the first ``limit``). Raises InputError for a missing folder, no samples, or a sample that
-    lacks one of :data:`GENERATOR_FILES`."""
+    lacks one of the files of :data:`GENERATOR_PARTS`."""
     from specdepth.scene.dataset import sample_folders
+    from specdepth.scene.sample import FILES, missing_files
 
     root = Path(root)
     folders = sample_folders(root, limit, made_by="specdepth generate --sensor")
     for folder in folders:
-        missing = [name for name in GENERATOR_FILES if not (folder / name).is_file()]
+        missing = missing_files(folder, GENERATOR_PARTS)
         if missing:
-            hint = " (simulate the sensor with specdepth sensor)" if "raw_depth.png" in missing else ""
-            raise InputError(f"{folder}: missing {', '.join(missing)}; evaluation needs {', '.join(GENERATOR_FILES)}{hint}")
+            hint = " (simulate the sensor with specdepth sensor)" if FILES["raw_depth"] in missing else ""
+            raise InputError(f"{folder}: missing {', '.join(missing)}; evaluation needs "
+                             f"{', '.join(FILES[p] for p in GENERATOR_PARTS)}{hint}")
     dataset = dataset or root.name
     return [FrameSource(dataset, f.name, lambda f=f: load_generator_frame(f, dataset)) for f in folders]
 
 
 def load_generator_frame(folder: str | Path, dataset: str = "") -> EvalFrame:
     """Read one generator sample folder into an :class:`EvalFrame`."""
-    from specdepth.nets.samples import read_boundary_png
+    from specdepth.scene.sample import FILES, boundary_mask, read_sample
 
     folder = Path(folder)
-    color = read_color(folder / "color.png")
-    shape = color.shape[:2]
-    raw = read_depth(folder / "raw_depth.png", 0.001)
-    truth = read_depth(folder / "depth.exr")
-    ids = _read_gray(folder / "mask.png")
-    normals = read_normals(folder / "normals.exr", shape)
-    boundary = read_boundary_png(folder / "boundary.png")
-    for path, array in ((folder / "raw_depth.png", raw), (folder / "depth.exr", truth), (folder / "mask.png", ids),
-                        (folder / "boundary.png", boundary)):
-        _same_size(array.shape, shape, path, "color.png")
-    camera = read_json(folder / "camera.json", "a sample's camera.json")
+    s = read_sample(folder, GENERATOR_PARTS)
+    shape = s["color"].shape[:2]
+    camera = s["camera"]
     intrinsics = intrinsics_from_dict(camera.get("intrinsics", camera) if isinstance(camera, dict) else camera,
-                                      source=str(folder / "camera.json"))
+                                      source=str(folder / FILES["camera"]))
     if intrinsics.shape != shape:
-        raise InputError(f"{folder / 'camera.json'}: intrinsics are for {intrinsics.width}x{intrinsics.height} "
-                         f"but color.png is {shape[1]}x{shape[0]}")
-    scene = read_json(folder / "scene.json", "a sample's scene.json")
+        raise InputError(f"{folder / FILES['camera']}: intrinsics are for {intrinsics.width}x{intrinsics.height} "
+                         f"but {FILES['color']} is {shape[1]}x{shape[0]}")
     try:
-        objects = scene["objects"]
+        objects = s["scene"]["objects"]
         specular_ids = sorted(int(o["pass_index"]) for o in objects if is_specular(o["material"]))
     except (KeyError, TypeError, ValueError):
-        raise InputError(f"{folder / 'scene.json'}: no objects with pass_index and material; "
+        raise InputError(f"{folder / FILES['scene']}: no objects with pass_index and material; "
                          "expected a scene.json written by specdepth generate") from None
+    ids, raw, truth = s["mask"], s["raw_depth"], s["depth"]
     specular = np.isin(ids, specular_ids) if specular_ids else np.zeros(shape, dtype=bool)
-    return EvalFrame(dataset=dataset, name=folder.name, color=color, raw=raw, truth=truth, intrinsics=intrinsics,
-                     regions=make_regions(raw, truth, ids > 0, specular), true_normals=normals,
-                     true_boundaries=boundary.astype(np.float32),
+    return EvalFrame(dataset=dataset, name=folder.name, color=s["color"], raw=raw, truth=truth, intrinsics=intrinsics,
+                     regions=make_regions(raw, truth, ids > 0, specular), true_normals=s["normals"],
+                     true_boundaries=boundary_mask(s["boundary"]).astype(np.float32),
                      info={"objects": len(objects), "specular_objects": len(specular_ids)})
 
 
@@ -181,66 +152,49 @@ def cleargrasp_sources(root: str | Path, dataset: str = "cleargrasp", limit: int
     camera_intrinsics.yaml. Raises InputError when the folder, the intrinsics or every frame is
     missing, or a frame lacks one of its files."""
     root = Path(root)
-    _check_folder(root, "a ClearGrasp folder (N-transparent-rgb-img.jpg, ..., camera_intrinsics.yaml)")
-    yaml_path = root / "camera_intrinsics.yaml"
+    names = cleargrasp.frame_names(root, "a ClearGrasp folder (N-transparent-rgb-img.jpg, ..., camera_intrinsics.yaml)")
+    yaml_path = root / cleargrasp.INTRINSICS_FILE
     if not yaml_path.is_file():
         raise InputError(f"{yaml_path}: file not found; a ClearGrasp folder needs its camera_intrinsics.yaml")
-    names = sorted(m.group(1) for m in map(_CLEARGRASP_RE.match, (p.name for p in root.iterdir())) if m)
     if limit is not None:
         names = names[:limit]
     if not names:
         raise InputError(f"{root}: no ClearGrasp frames (N-transparent-rgb-img.jpg with its depth, truth and mask)")
     for name in names:
-        missing = [f"{name}-{part}" for part in _CLEARGRASP_PARTS if not (root / f"{name}-{part}").is_file()]
+        missing = [p.name for p in (cleargrasp.frame_path(root, name, part) for part in _CLEARGRASP_PARTS)
+                   if not p.is_file()]
         if missing:
             raise InputError(f"{root}: frame {name} lacks {', '.join(missing)}")
     return [FrameSource(dataset, n, lambda n=n: load_cleargrasp_frame(root, n, dataset)) for n in names]
 
 
-def read_cleargrasp_depth(path: Path) -> np.ndarray:
-    """A ClearGrasp depth EXR (metres in R, G and B, or one channel) as float32 (H, W) metres;
-    NaN, inf and negative values (the opaque truth has NaN where the scan missed) become 0."""
-    from specdepth.io import read_exr
-
-    channels = read_exr(path)
-    depth = next((channels[c] for c in ("R", "Z", "Y") if c in channels), None)
-    if depth is None and len(channels) == 1:
-        depth = next(iter(channels.values()))
-    if depth is None or np.asarray(depth).ndim != 2:
-        raise InputError(f"{path}: EXR channels {sorted(channels)}; expected ClearGrasp depth in R, G, B (metres)")
-    depth = np.asarray(depth, dtype=np.float32)
-    return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
-
-
 def load_cleargrasp_frame(root: str | Path, name: str, dataset: str = "cleargrasp") -> EvalFrame:
     """Read ClearGrasp frame ``name`` of ``root`` into an :class:`EvalFrame` at its stored size."""
-    from specdepth.eval.sensor_stats import REL_JUMP, discontinuities
-    from specdepth.nets.evaluate import read_cleargrasp_normals
+    from specdepth.truth import discontinuities
 
     root = Path(root)
-    path = {part: root / f"{name}-{part}" for part in _CLEARGRASP_PARTS}
-    color = read_color(path["transparent-rgb-img.jpg"])
+    path = {part: cleargrasp.frame_path(root, name, part) for part in _CLEARGRASP_PARTS + (cleargrasp.NORMALS,)}
+    color = read_color(path[cleargrasp.COLOR])
     shape = color.shape[:2]
-    raw = read_cleargrasp_depth(path["transparent-depth-img.exr"])
-    truth = read_cleargrasp_depth(path["opaque-depth-img.exr"])
-    mask = _read_gray(path["mask.png"]) > 127
-    for key in ("transparent-depth-img.exr", "opaque-depth-img.exr", "mask.png"):
-        _same_size({"transparent-depth-img.exr": raw, "opaque-depth-img.exr": truth, "mask.png": mask}[key].shape,
-                   shape, path[key], path["transparent-rgb-img.jpg"].name)
-    intrinsics = load_intrinsics(root / "camera_intrinsics.yaml")
+    raw = cleargrasp.read_cleargrasp_depth(path[cleargrasp.RAW])
+    truth = cleargrasp.read_cleargrasp_depth(path[cleargrasp.TRUTH])
+    mask = cleargrasp.read_cleargrasp_mask(path[cleargrasp.MASK])
+    for part, array in ((cleargrasp.RAW, raw), (cleargrasp.TRUTH, truth), (cleargrasp.MASK, mask)):
+        _same_size(array.shape, shape, path[part], path[cleargrasp.COLOR].name)
+    intrinsics = load_intrinsics(root / cleargrasp.INTRINSICS_FILE)
     if intrinsics.shape != shape:
-        raise InputError(f"{root / 'camera_intrinsics.yaml'}: intrinsics are for {intrinsics.width}x{intrinsics.height} "
+        raise InputError(f"{root / cleargrasp.INTRINSICS_FILE}: intrinsics are for {intrinsics.width}x{intrinsics.height} "
                          f"but frame {name} is {shape[1]}x{shape[0]}")
-    normals_path = root / f"{name}-normals.exr"
-    if normals_path.is_file():
-        normals, _ = read_cleargrasp_normals(normals_path)
-        _same_size(normals.shape, shape, normals_path, path["transparent-rgb-img.jpg"].name)
+    has_normals = path[cleargrasp.NORMALS].is_file()
+    if has_normals:
+        normals, _ = cleargrasp.read_cleargrasp_normals(path[cleargrasp.NORMALS])
+        _same_size(normals.shape, shape, path[cleargrasp.NORMALS], path[cleargrasp.COLOR].name)
     else:
         normals = np.zeros(shape + (3,), dtype=np.float32)  # no normal rows: the oracle loses the normal term
-    boundaries = discontinuities(truth, REL_JUMP, empty_is_edge=True).astype(np.float32)
+    boundaries = discontinuities(truth, empty_is_edge=True).astype(np.float32)
     return EvalFrame(dataset=dataset, name=name, color=color, raw=raw, truth=truth, intrinsics=intrinsics,
                      regions=make_regions(raw, truth, mask, mask), true_normals=normals, true_boundaries=boundaries,
-                     info={"true_normals": normals_path.is_file()})
+                     info={"true_normals": has_normals})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -248,27 +202,20 @@ def load_cleargrasp_frame(root: str | Path, name: str, dataset: str = "cleargras
 
 
 def write_analytic_sample(folder: str | Path, scene) -> Path:
-    """Write a :class:`specdepth.synthetic.AnalyticScene` as a generator sample folder (the files
-    of :data:`GENERATOR_FILES`), readable by :func:`load_generator_frame`. Its shiny objects get
+    """Write a :class:`specdepth.scene.analytic.AnalyticScene` as a generator sample folder (the parts
+    of :data:`GENERATOR_PARTS`), readable by :func:`load_generator_frame`. Its shiny objects get
     roughness 0.05 and metallic 0.9 (specular), the others roughness 0.8 and metallic 0."""
-    from specdepth.io import atomic_write, write_boundaries_png, write_color, write_depth_exr, write_depth_png
-    from specdepth.io import write_normals_exr
-    from specdepth.jsonfile import write_json
+    from specdepth.scene.sample import write_sample
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    write_color(folder / "color.png", scene.color)
-    write_depth_png(folder / "raw_depth.png", scene.raw_depth, 0.001)
-    write_depth_exr(folder / "depth.exr", scene.depth)
-    write_normals_exr(folder / "normals.exr", scene.normals)
-    write_boundaries_png(folder / "boundary.png", scene.boundary.astype(np.float32))
-    with atomic_write(folder / "mask.png") as tmp:
-        if not cv2.imwrite(str(tmp), scene.object_mask.astype(np.uint8)):
-            raise OSError(f"{folder / 'mask.png'}: could not write")
-    write_json(folder / "camera.json", {"intrinsics": scene.intrinsics.to_dict()})
     objects = [{"pass_index": i + 1, "shape": o["kind"],
                 "material": {"finish": "mirror" if o["shiny"] else "rough", "roughness": 0.05 if o["shiny"] else 0.8,
                              "metallic": 0.9 if o["shiny"] else 0.0}} for i, o in enumerate(scene.objects)]
-    write_json(folder / "scene.json", {"source": "specdepth.synthetic.make_tabletop_scene", "seed": scene.seed,
-                                       "objects": objects})
+    write_sample(folder, {"color": scene.color, "raw_depth": scene.raw_depth, "depth": scene.depth,
+                          "normals": scene.normals, "boundary": scene.boundary.astype(np.float32),
+                          "mask": scene.object_mask.astype(np.uint8),
+                          "camera": {"intrinsics": scene.intrinsics.to_dict()},
+                          "scene": {"source": "specdepth.scene.analytic.make_tabletop_scene", "seed": scene.seed,
+                                    "objects": objects}})
     return folder

@@ -1,33 +1,18 @@
 """Every method of the evaluation on one frame, their metrics per region, and the aggregate.
 
 Per frame the networks run once; their guidance (normals, boundaries) is reused by every
-pipeline variant. Methods (:data:`METHODS`):
+pipeline variant. :data:`METHODS` says what each method is: the raw depth, the classic hole
+fillers (:mod:`specdepth.eval.baselines`), the global optimisation without removal ([ZF18]), the
+full pipeline and its ablations, and the oracles with ground-truth guidance. Per pipeline method
+the record also keeps the fraction of pixels the solver reports as *unanchored*
+(:class:`specdepth.depth.complete.CompletionResult`).
 
-- ``raw``: the raw depth as the sensor gave it; metrics on its valid pixels, plus coverage;
-- ``telea``, ``nearest``, ``joint_bilateral``: classic hole fillers (:mod:`specdepth.eval.baselines`);
-- ``zhang_funkhouser``: the global optimisation of the raw depth with the predicted guidance,
-  no wrong-depth removal (the thesis's comparison, [ZF18]);
-- ``full_cleaned``: the full pipeline's depth after removal, before completion (sparse);
-- ``full``: the full pipeline as shipped (removal, then optimisation), predicted guidance; with
-  predicted normals it skips removal step (b) (``CorrectionConfig.normals_step_on_predicted``);
-- ``with_normal_removal``: ``full`` with step (b) on the predicted normals too (the thesis's
-  three steps); ``no_boundary_removal``, ``no_opening``: ``full`` without step (a) / (c);
-- ``oracle_normals``: ``full`` with the ground-truth normals (so with step (b)) and the
-  predicted boundaries;
-- ``oracle_no_removal``, ``oracle``: ``zhang_funkhouser`` and ``full`` with the ground-truth
-  normals and boundaries instead of the networks': what perfect networks would give.
-
-Per pipeline method the record also keeps the fraction of pixels the solver reports as
-*unanchored* (:class:`specdepth.depth.complete.CompletionResult`: regions with normals that no
-observed depth reaches, whose depth the energy shrinks towards 0 m).
-
-Metrics (:func:`specdepth.eval.metrics.depth_metrics`, DESIGN.md "Metrics") per region of
-:mod:`specdepth.eval.datasets`. Sparse maps (raw, cleaned) are scored on the pixels where they
-have depth; dense maps on every pixel of the region (a pixel a filler left empty counts as a
-prediction of 0). ``coverage`` is the fraction of the region's pixels with depth
-(:func:`specdepth.eval.sensor_stats.valid_fraction`). Aggregation (:func:`aggregate`): each
-metric per frame, then the mean over the frames where it was evaluated
-(:func:`specdepth.eval.metrics.mean_over_images`), as DESIGN.md says.
+Metrics (:mod:`specdepth.metrics`, DESIGN.md "Metrics") per region of :mod:`specdepth.eval.datasets`:
+sparse maps (raw, cleaned) are scored on the pixels where they have depth, dense maps on every
+pixel of the region (a pixel a filler left empty counts as a prediction of 0); ``coverage`` is
+the fraction of the region's pixels with depth. :func:`aggregate`: each metric per frame, then
+the mean over the frames where it was evaluated
+(:func:`specdepth.metrics.common.mean_over_images`), as DESIGN.md says.
 """
 
 from __future__ import annotations
@@ -43,8 +28,10 @@ from specdepth.camera import Intrinsics
 from specdepth.depth.cleanup import CleanupConfig
 from specdepth.eval import baselines
 from specdepth.eval.datasets import REGIONS, SPECULAR_MAX_ROUGHNESS, EvalFrame
-from specdepth.eval.metrics import DEPTH_KEYS, REMOVAL_KEYS, depth_metrics, mean_over_images, removal_counts, removal_result
-from specdepth.eval.sensor_stats import valid_fraction
+from specdepth.metrics.common import mean_over_images
+from specdepth.metrics.depth import DEPTH_KEYS, depth_metrics
+from specdepth.metrics.raw_depth import valid_fraction
+from specdepth.metrics.removal import REMOVAL_KEYS, removal_counts, removal_result
 from specdepth.pipeline import CorrectionConfig, Guidance, correct_depth
 
 #: Bump when what a cached frame result means changes (methods, metrics, regions).
@@ -212,7 +199,7 @@ class Evaluator:
 
 
 def removal_stats(removed: dict[str, np.ndarray], frame: EvalFrame) -> dict:
-    """region -> step -> :func:`specdepth.eval.metrics.removal_counts` of one frame's removal
+    """region -> step -> :func:`specdepth.metrics.removal.removal_counts` of one frame's removal
     (``CleanupResult.removed``; "any" = removed by some step), for the regions "all" and "objects"."""
     steps = {step: removed[step] for step in REMOVAL_STEPS[:-1] if step in removed}
     steps["any"] = np.logical_or.reduce(list(steps.values())) if steps else np.zeros(frame.raw.shape, bool)
@@ -221,7 +208,7 @@ def removal_stats(removed: dict[str, np.ndarray], frame: EvalFrame) -> dict:
 
 
 def aggregate_removal(frames: Iterable[dict]) -> dict:
-    """method -> region -> step -> :func:`specdepth.eval.metrics.removal_result` of the counts
+    """method -> region -> step -> :func:`specdepth.metrics.removal.removal_result` of the counts
     pooled over frames (per-frame ``removal`` dicts of :class:`FrameEvaluation`)."""
     total: dict = {}
     for frame in frames:

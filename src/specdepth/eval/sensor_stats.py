@@ -1,14 +1,10 @@
-"""Statistics that compare a depth sensor's raw output with the truth, one definition each.
+"""The noise and the per-frame report that compare a depth sensor's raw output with the truth.
 
 They calibrate the D435 simulation (:mod:`specdepth.sensor`) against real captures (issue 4):
-how much of the image has depth, where the holes are (near depth edges or not), how wrong the
-depth is where there is some, and how noisy it is on flat surfaces against the D435 model
-σZ = Z² · subpixel / (fx · B) (:meth:`specdepth.sensor.D435Rig.depth_sigma_m`).
-
-Conventions (DESIGN.md): depth maps are (H, W) planar depth in metres, 0 = no depth (for a
-ground truth, 0 = no surface: background); regions and masks are bool (H, W). Fractions are in
-[0, 1] (keys ``*_fraction``, ``*_rate``), percentages in [0, 100] (keys ``pct_*``), errors in
-millimetres (keys ``*_mm``). A statistic over an empty set is NaN in the functions and None in
+noise on flat surfaces against the D435 model σZ = Z² · subpixel / (fx · B)
+(:meth:`specdepth.sensor.D435Rig.depth_sigma_m`), and :func:`sensor_report`, which adds the
+coverage, hole and error statistics of :mod:`specdepth.metrics.raw_depth`. Conventions as there
+(DESIGN.md); a statistic over an empty set is NaN in the functions and None in
 :func:`sensor_report` (strict JSON).
 """
 
@@ -22,248 +18,16 @@ import numpy as np
 from scipy import ndimage
 
 from specdepth.camera import Intrinsics
-from specdepth.eval.metrics import _mask, depth_metrics
-from specdepth.jsonfile import json_safe
+from specdepth.io.jsonfile import json_safe
+from specdepth.metrics.common import check_same_shape, region_mask
+from specdepth.metrics.raw_depth import (EDGE_WIDTH_PX, error_stats, hole_rate_near_edges, invalid_left_band_px,
+                                         valid_fraction)
 from specdepth.sensor.d435 import D435Rig
+from specdepth.truth import as_depth, discontinuities
 
 #: Depth bins (metres) of :func:`noise_vs_distance`: [0.3, 0.5), [0.5, 0.7), ...
 NOISE_BINS_M = (0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0)
-#: Raw depth this far from the truth counts as wrong (DESIGN.md: "wrong by > 10 mm").
-WRONG_MM = 10.0
-#: Relative depth step between neighbours that counts as a discontinuity (as the boundaries).
-REL_JUMP = 0.02
-#: Default half-width of the edge band, pixels on each side of a discontinuity.
-EDGE_WIDTH_PX = 4
-#: Keys of :func:`error_stats`.
-ERROR_KEYS = (
-    "median_abs_mm", "p90_abs_mm", "mae_mm", "rmse_mm", "pct_wrong", "pct_wrong_too_far", "pct_missing",
-    "count", "count_truth",
-)
 _SUMMED_KEYS = ("count", "count_truth", "windows", "clipped")
-
-
-def _depth(depth: np.ndarray, name: str) -> np.ndarray:
-    depth = np.asarray(depth, dtype=np.float64)
-    if depth.ndim != 2:
-        raise ValueError(f"{name} must be (H, W) metres, got shape {depth.shape}")
-    return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
-
-
-def _same_shape(a: np.ndarray, b: np.ndarray, names: str) -> None:
-    if a.shape != b.shape:
-        raise ValueError(f"{names} must have one shape, got {a.shape} and {b.shape}")
-
-
-def valid_fraction(raw: np.ndarray, region: np.ndarray | None = None) -> float:
-    """Fraction of the pixels of ``region`` where the sensor gave depth.
-
-    Args:
-        raw: (H, W) raw depth, metres, 0 = no depth.
-        region: optional bool (H, W); None = the whole image.
-
-    Returns:
-        float in [0, 1]: mean(raw > 0) over the region; NaN for an empty region.
-
-    >>> valid_fraction(np.array([[0.5, 0.0], [0.6, 0.7]]))
-    0.75
-    """
-    raw = _depth(raw, "raw")
-    region = _mask(raw.shape, region, "depth")
-    n = int(region.sum())
-    return float((raw[region] > 0).sum() / n) if n else math.nan
-
-
-def invalid_left_band_px(raw: np.ndarray, max_valid_fraction: float = 0.1) -> int:
-    """Width in pixels of the invalid band at the left of a raw depth map.
-
-    The D435 computes depth in its left IR imager's frame; the leftmost columns see what the
-    right imager cannot, so they have no depth (a band about fx·B/Z pixels wide). Alignment to
-    the colour camera moves and blurs that band.
-
-    Args:
-        raw: (H, W) raw depth, metres, 0 = no depth.
-        max_valid_fraction: a column belongs to the band while at most this fraction of it is valid.
-
-    Returns:
-        int: the number of leading columns (from column 0) whose valid fraction is <= the threshold.
-    """
-    raw = _depth(raw, "raw")
-    per_column = (raw > 0).mean(axis=0)
-    above = np.flatnonzero(per_column > max_valid_fraction)
-    return int(above[0]) if above.size else int(raw.shape[1])
-
-
-def fill_nearest(depth: np.ndarray) -> np.ndarray:
-    """Every pixel without depth takes the depth of the nearest pixel with depth.
-
-    Args:
-        depth: (H, W) metres, 0 = no depth.
-
-    Returns:
-        float64 (H, W) metres, > 0 everywhere (all zeros if ``depth`` has no depth at all).
-        Nearest = Euclidean distance between pixel centres (ties: SciPy's choice).
-    """
-    depth = _depth(depth, "depth")
-    empty = depth == 0
-    if not empty.any() or empty.all():
-        return depth.copy()
-    index = ndimage.distance_transform_edt(empty, return_distances=False, return_indices=True)
-    return depth[index[0], index[1]]
-
-
-def discontinuities(depth: np.ndarray, rel_jump: float = REL_JUMP, empty_is_edge: bool = True) -> np.ndarray:
-    """Pixels next to a depth discontinuity: bool (H, W).
-
-    A pair of 4-neighbours (p, q) is a discontinuity when both have depth and
-    |z_p - z_q| > rel_jump · min(z_p, z_q), or — with ``empty_is_edge`` — exactly one of them
-    has depth (depth next to background in a complete ground truth). Both pixels of the pair
-    are marked.
-
-    Args:
-        depth: (H, W) metres, 0 = no depth.
-        rel_jump: relative step (e.g. 0.02 = 2 %, 1 cm at 0.5 m).
-        empty_is_edge: True where 0 means "no surface" (a complete reference, e.g. a rendered
-            truth); False where 0 means "unknown" (a raw capture).
-    """
-    z = _depth(depth, "depth")
-    edge = np.zeros(z.shape, dtype=bool)
-    for axis in (0, 1):
-        a = z[:-1, :] if axis == 0 else z[:, :-1]
-        b = z[1:, :] if axis == 0 else z[:, 1:]
-        has_a, has_b = a > 0, b > 0
-        jump = has_a & has_b & (np.abs(a - b) > rel_jump * np.minimum(a, b))
-        if empty_is_edge:
-            jump |= has_a != has_b
-        if axis == 0:
-            edge[:-1, :] |= jump
-            edge[1:, :] |= jump
-        else:
-            edge[:, :-1] |= jump
-            edge[:, 1:] |= jump
-    return edge
-
-
-def edge_band(depth: np.ndarray, width_px: int, rel_jump: float = REL_JUMP, empty_is_edge: bool = True) -> np.ndarray:
-    """Band of ``width_px`` pixels on each side of the depth discontinuities: bool (H, W).
-
-    The band holds the pixels within ``width_px - 1`` px (Euclidean, between pixel centres) of a
-    pixel marked by :func:`discontinuities`: ``width_px`` pixels each side of the jump, so
-    2·width_px across; width_px = 0 gives an empty band.
-
-    Args:
-        depth: (H, W) metres, 0 = no depth (see ``empty_is_edge`` in :func:`discontinuities`).
-        width_px: band half-width, pixels (>= 0).
-        rel_jump: relative depth step that is a discontinuity.
-        empty_is_edge: depth next to no depth is a discontinuity (True for a complete reference).
-    """
-    if width_px < 0:
-        raise ValueError(f"width_px must be >= 0, got {width_px}")
-    edge = discontinuities(depth, rel_jump, empty_is_edge)
-    if width_px == 0 or not edge.any():
-        return np.zeros(edge.shape, dtype=bool)
-    if width_px == 1:
-        return edge
-    return ndimage.distance_transform_edt(~edge) <= width_px - 1
-
-
-def hole_rate_near_edges(
-    raw: np.ndarray,
-    reference_depth: np.ndarray | None = None,
-    width_px: int = EDGE_WIDTH_PX,
-    rel_jump: float = REL_JUMP,
-    reference_complete: bool = True,
-    region: np.ndarray | None = None,
-) -> tuple[float, float]:
-    """Hole rates of the raw depth inside and outside the band around depth edges.
-
-    The edges come from a reference depth map:
-    - the ground truth when there is one (``reference_depth``). With ``reference_complete``
-      (a rendered truth: 0 = no surface) depth next to no depth is an edge too, and only pixels
-      where the truth has a surface are counted. A truth that is itself a capture with holes
-      (ClearGrasp's opaque scan) needs ``reference_complete=False``: its holes are filled by
-      :func:`fill_nearest` first and every pixel counts;
-    - else (``reference_depth`` None) the raw depth itself after :func:`fill_nearest`. Holes
-      then help place the edges (a filled hole between a near and a far surface jumps where
-      the two fills meet), so the band rate is biased upwards; use it to compare captures
-      made the same way, not against a truth-based rate.
-
-    Args:
-        raw: (H, W) raw depth, metres, 0 = hole.
-        reference_depth: optional (H, W) metres (see above).
-        width_px: band half-width, pixels (see :func:`edge_band`).
-        rel_jump: relative depth step that is an edge.
-        reference_complete: see above; ignored without ``reference_depth``.
-        region: optional bool (H, W): count only these pixels.
-
-    Returns:
-        (rate inside the band, rate outside it): fractions of the counted pixels with raw == 0;
-        NaN where nothing is counted.
-    """
-    raw = _depth(raw, "raw")
-    counted = _mask(raw.shape, region, "depth").copy()
-    if reference_depth is None:
-        band = edge_band(fill_nearest(raw), width_px, rel_jump, empty_is_edge=False)
-    else:
-        ref = _depth(reference_depth, "reference_depth")
-        _same_shape(raw, ref, "raw and reference_depth")
-        if reference_complete:
-            band = edge_band(ref, width_px, rel_jump, empty_is_edge=True)
-            counted &= ref > 0
-        else:
-            band = edge_band(fill_nearest(ref), width_px, rel_jump, empty_is_edge=False)
-    hole = raw == 0
-    inside, outside = counted & band, counted & ~band
-    rate_in = float(hole[inside].mean()) if inside.any() else math.nan
-    rate_out = float(hole[outside].mean()) if outside.any() else math.nan
-    return rate_in, rate_out
-
-
-def error_stats(
-    raw: np.ndarray, truth: np.ndarray, region: np.ndarray | None = None, wrong_mm: float = WRONG_MM
-) -> dict[str, float]:
-    """How wrong and how incomplete raw depth is against the truth, inside a region.
-
-    Args:
-        raw: (H, W) raw depth, metres, 0 = no depth.
-        truth: (H, W) true depth, metres, 0 = no truth (such pixels are ignored).
-        region: optional bool (H, W), e.g. an object mask; None = whole image.
-        wrong_mm: |raw - truth| above this (mm) is wrong.
-
-    Returns:
-        Over pixels valid in both (truth > 0 and raw > 0, inside the region), with
-        e = raw - truth: "median_abs_mm", "p90_abs_mm" (90th percentile of |e|, linear
-        interpolation), "mae_mm", "rmse_mm" (:func:`specdepth.eval.metrics.depth_metrics`, in
-        mm), "pct_wrong" (% with |e| > wrong_mm), "pct_wrong_too_far" (% of the wrong pixels
-        with raw > truth: the sensor saw something behind the surface, e.g. through glass or
-        in a mirror); and over pixels with truth inside the region: "pct_missing" (% where
-        raw == 0). "count" = pixels valid in both, "count_truth" = pixels with truth.
-        Statistics of an empty set are NaN.
-    """
-    raw = _depth(raw, "raw")
-    truth = _depth(truth, "truth")
-    _same_shape(raw, truth, "raw and truth")
-    has_truth = _mask(truth.shape, region, "depth") & (truth > 0)
-    both = has_truth & (raw > 0)
-    n_truth, n = int(has_truth.sum()), int(both.sum())
-    out = {key: math.nan for key in ERROR_KEYS}
-    out["count"], out["count_truth"] = n, n_truth
-    if n_truth:
-        out["pct_missing"] = 100.0 * (n_truth - n) / n_truth
-    if not n:
-        return out
-    err_mm = (raw[both] - truth[both]) * 1000.0
-    abs_mm = np.abs(err_mm)
-    wrong = abs_mm > wrong_mm
-    base = depth_metrics(raw, truth, both)
-    out.update(
-        median_abs_mm=float(np.median(abs_mm)),
-        p90_abs_mm=float(np.percentile(abs_mm, 90)),
-        mae_mm=1000.0 * base["mae"],
-        rmse_mm=1000.0 * base["rmse"],
-        pct_wrong=100.0 * float(wrong.mean()),
-        pct_wrong_too_far=100.0 * float((err_mm[wrong] > 0).mean()) if wrong.any() else math.nan,
-    )
-    return out
 
 
 def _window_sum(image: np.ndarray, kernel_x: np.ndarray, kernel_y: np.ndarray) -> np.ndarray:
@@ -287,8 +51,8 @@ def plane_fit_residuals(
         raw: (H, W) depth, metres, 0 = no depth.
         window_px: odd window size, pixels (>= 3).
         rel_jump: if given, windows holding a discontinuity between two valid neighbours
-            (:func:`discontinuities` with ``empty_is_edge=False``) are not fitted. Off by
-            default: where the noise is a sizeable part of rel_jump·Z (far, or a low-resolution
+            (:func:`specdepth.truth.discontinuities` with ``empty_is_edge=False``) are not
+            fitted. Off by default: where the noise is a sizeable part of rel_jump·Z (far, or a low-resolution
             camera) noise alone makes such "discontinuities", and dropping those windows keeps
             the quiet ones — the RMS came out about 10 % low at σ ≈ 0.7 % of Z.
         min_valid: fit only windows with at least this fraction of their pixels with depth
@@ -302,7 +66,7 @@ def plane_fit_residuals(
     """
     if window_px < 3 or window_px % 2 == 0:
         raise ValueError(f"window_px must be odd and >= 3, got {window_px}")
-    z = _depth(raw, "raw")
+    z = as_depth(raw, "raw")
     h, w_px = z.shape
     valid = z > 0
     r = window_px // 2
@@ -400,7 +164,7 @@ def noise_vs_distance(
         clip: planarity limit, multiple of the bin's median window RMS (inf: keep all).
         region: optional bool (H, W): only windows centred inside it.
         rig: the D435 model (baseline, subpixel RMS).
-        rel_jump: see :func:`discontinuities`.
+        rel_jump: see :func:`specdepth.truth.discontinuities`.
         min_valid: see :func:`plane_fit_residuals`.
 
     Returns:
@@ -410,7 +174,7 @@ def noise_vs_distance(
         measurement, rms · fx · B / Z²), "windows" (kept window centres = pixels), "clipped"
         (windows dropped as not planar)]}; statistics are NaN in a bin without windows.
     """
-    z = _depth(raw, "raw")
+    z = as_depth(raw, "raw")
     if fx_px is None:
         if intrinsics is None:
             raise ValueError("noise_vs_distance needs intrinsics or fx_px for the model")
@@ -419,7 +183,7 @@ def noise_vs_distance(
         fx_px = float(fx_px)
         ir = replace(intrinsics, fx=fx_px, fy=fx_px) if intrinsics is not None else Intrinsics(1, 1, fx_px, fx_px, 0.0, 0.0)
     fx_px = float(ir.fx)
-    centres = _mask(z.shape, region, "depth")
+    centres = region_mask(z.shape, region, "depth")
     rms_mm, z_c, fitted = plane_fit_residuals(z, window_px, rel_jump, min_valid)
     fitted &= centres
     # Binned by the centre pixel's own depth, not the fitted one: a window straddling a table
@@ -485,7 +249,7 @@ def sensor_report(
         fx_px: IR focal length of the noise model (default ``intrinsics.fx``; see
             :func:`noise_vs_distance`).
         truth_complete: the truth's 0 means "no surface" (rendered); False for a truth captured
-            with holes (see :func:`hole_rate_near_edges`).
+            with holes (see :func:`specdepth.metrics.raw_depth.hole_rate_near_edges`).
         edge_width_px: half-width of the edge band, pixels.
         bins_m, window_px: see :func:`noise_vs_distance`.
 
@@ -494,14 +258,15 @@ def sensor_report(
         "valid_fraction_shiny" (None without the mask), "invalid_left_band_px",
         "holes_near_edges": {"reference": "truth" | "truth, filled" | "raw, filled",
         "width_px", "band_rate", "outside_rate"}, "errors": {"all", "objects",
-        "outside_objects", "shiny": :func:`error_stats` dicts} (only with a truth; a region
-        without its mask is absent), "noise": :func:`noise_vs_distance`}.
+        "outside_objects", "shiny": :func:`~specdepth.metrics.raw_depth.error_stats` dicts}
+        (only with a truth; a region without its mask is absent), "noise":
+        :func:`noise_vs_distance`}.
     """
-    raw = _depth(raw, "raw")
+    raw = as_depth(raw, "raw")
     masks = {}
     for name, mask in (("objects", object_mask), ("shiny", shiny_mask)):
         if mask is not None:
-            masks[name] = _mask(raw.shape, mask, "depth")
+            masks[name] = region_mask(raw.shape, mask, "depth")
     report: dict = {
         "size": [int(raw.shape[0]), int(raw.shape[1])],
         "valid_fraction": valid_fraction(raw),
@@ -512,8 +277,8 @@ def sensor_report(
     if truth is None:
         reference = "raw, filled"
     else:
-        truth = _depth(truth, "truth")
-        _same_shape(raw, truth, "raw and truth")
+        truth = as_depth(truth, "truth")
+        check_same_shape(raw, truth, "raw and truth")
         reference = "truth" if truth_complete else "truth, filled"
     band_rate, outside_rate = hole_rate_near_edges(raw, truth, edge_width_px, reference_complete=truth_complete)
     report["holes_near_edges"] = {

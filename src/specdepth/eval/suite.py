@@ -27,7 +27,7 @@ from specdepth.eval.figures import comparison_png, error_png
 from specdepth.eval.report import write_report
 from specdepth.eval.runner import BASELINES, METHOD_KEYS, METHODS, Evaluator, aggregate, aggregate_removal, mean_timings
 from specdepth.io.atomic import atomic_write
-from specdepth.jsonfile import json_safe, write_json
+from specdepth.io.jsonfile import json_safe, write_json
 
 #: Latency targets of issue 6 (wall seconds, 2 CPU cores) by frame size (W, H).
 LATENCY_TARGETS_S = {(424, 240): 0.15, (1280, 720): 0.6}

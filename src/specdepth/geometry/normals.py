@@ -6,16 +6,12 @@ the continuous side where only one is, and no normal where neither is. Continuit
 depth and |z_neighbour - z| <= max_relative_jump * z, so a normal never mixes two surfaces. The
 normal is cross(dP/du, dP/dv), normalised and turned towards the camera.
 
-Why it is computed on (H, W) planes rather than on back-projected points: with P = z * r,
-r = ((u - cx) / fx, (v - cy) / fy, 1), a difference along u is P(u + s+) - P(u - s-) =
-alpha_u * r + beta_u * (1 / fx, 0, 0) with alpha_u = z+ - z- and beta_u = s+ z+ + s- z-
-(s = 1 where that neighbour is used, 0 where the centre stands in for it; same along v).
-Their cross product, scaled by fx fy / (beta_u beta_v) > 0 and negated, is exactly
-
-    n ~ (fx g_u, fy g_v, -(1 + (u - cx) g_u + (v - cy) g_v)),   g = alpha / beta,
-
-for which n . r = -1: it always faces the camera. Same result as the cross product of the
-back-projected differences, 5-10x cheaper than (H, W, 3) arithmetic.
+It is computed on (H, W) planes rather than on back-projected points: with P = z * r, a
+difference along u is alpha_u * r + beta_u * (1 / fx, 0, 0) (alpha_u = z+ - z-,
+beta_u = s+ z+ + s- z-, s = 1 where that neighbour is used; same along v), and the cross product
+of the two, scaled by fx fy / (beta_u beta_v) > 0 and negated, is exactly
+n ~ (fx g_u, fy g_v, -(1 + (u - cx) g_u + (v - cy) g_v)) with g = alpha / beta, and n . r = -1:
+it faces the camera. The same normal, cheaper (derivation and cost: docs/depth/notes.md).
 """
 
 from __future__ import annotations
@@ -43,7 +39,7 @@ def _slope(z: np.ndarray, has: np.ndarray, kz: np.ndarray, axis: int) -> tuple[n
     next_ok = both & (jump <= kz[lo])  # pixel lo may use its next neighbour
     prev_ok = both & (jump <= kz[hi])  # pixel hi may use its previous neighbour
     # alpha = s+ (z+ - z) + s- (z - z-), beta = s+ z+ + s- z-; bool factors rather than
-    # np.where, which is ~10x slower on scattered masks.
+    # np.where, which is much slower on scattered masks (docs/depth/notes.md).
     alpha = np.zeros_like(z)
     beta = np.zeros_like(z)
     ok = np.zeros(z.shape, dtype=bool)
@@ -86,7 +82,7 @@ def normals_from_depth(
     v = (np.arange(intrinsics.height, dtype=np.float32) - np.float32(intrinsics.cy))[:, None]
     fx, fy = np.float32(intrinsics.fx), np.float32(intrinsics.fy)
     # Strips of about 32k pixels (plus a one-row halo for the v differences) keep the ~40
-    # temporaries in cache: 25-30 % faster than whole-image passes at 640x480.
+    # temporaries in cache (faster than whole-image passes: docs/depth/notes.md).
     height = z.shape[0]
     rows = max(8, STRIP_PIXELS // z.shape[1])
     for r0 in range(0, height, rows):

@@ -1,17 +1,15 @@
 """RealSense recordings played back through pyrealsense2, as :class:`RGBDFrame` objects.
 
 Reads ROS-bag recordings (``.bag``; librealsense 2.56+ records ROS 2 ``.db3`` files, which play
-back the same way). pyrealsense2 is the optional ``[realsense]`` extra and is imported only when a
-function here is called.
-
-Each frame: the depth sensor's raw z16 units * its depth scale (metres, 0 = no depth), colour as
-uint8 RGB whatever the stream format, and by default depth aligned to the colour camera with
-``rs.align`` (so the intrinsics are the colour stream's). The optional temporal filter is the
-SDK's ``rs.temporal_filter`` (thesis III: it fills and steadies depth from the previous frames;
-static scenes only). It runs on the raw depth before alignment, as the SDK recommends, on every
-frame in order, warm-up and unselected frames included, so its history is the same whichever
-frames are kept. Intrinsics carry no distortion model: the D435's streams report zero
-coefficients (for a camera that does not, its small lens distortion is ignored).
+back the same way). pyrealsense2 is the optional ``[realsense]`` extra, imported only when a
+function here is called. Each frame: the depth sensor's raw z16 units * its depth scale (metres,
+0 = no depth), colour as uint8 RGB whatever the stream format, and by default depth aligned to the
+colour camera with ``rs.align`` (so the intrinsics are the colour stream's). The optional temporal
+filter is the SDK's ``rs.temporal_filter`` (thesis III: it fills and steadies depth from the
+previous frames; static scenes only); it runs on the raw depth before alignment, as the SDK
+recommends, on every frame in order, warm-up and unselected frames included, so its history is
+the same whichever frames are kept. Intrinsics carry no distortion model: the D435's streams
+report zero coefficients (another camera's small lens distortion is ignored).
 
 A live camera shares the conversion: start an ``rs.pipeline`` and pass it to
 :func:`frames_from_pipeline`.
@@ -36,7 +34,7 @@ from specdepth.io.frame import RGBDFrame
 _POLL_MS = 50  # playback: how long one wait for a frame lasts before checking for the end
 _STALL_MS = 10000  # playback: no frame for this long while still playing is an error, not a hang
 # playback: after the file reports "stopped", wait this long for the SDK threads' last callbacks
-# (150 ms lost the only frame of a one-frame file on a loaded 2-core machine)
+# (a short grace loses the last frames on a loaded machine: docs/io/notes.md)
 _END_GRACE_MS = 600
 _QUEUE_FRAMES = 8  # frames read ahead of the conversion (bounds memory on long recordings)
 _INSTALL_HINT = "install the realsense extra: pip install 'specdepth[realsense]' (and Debian's libusb-1.0-0)"
@@ -201,7 +199,7 @@ class _BagPlayback:
     """A recording's depth and colour sensors, started without real-time pacing.
 
     Why not ``rs.pipeline``: its syncer, fed as fast as the file can be read, sometimes pairs
-    every colour frame with the last depth frame of the file (seen here on short recordings).
+    every colour frame with the last depth frame of the file (on short recordings).
     Reading the two sensors ourselves, with back-pressure (the playback waits while our queue is
     full) and pairing by timestamp, gives every pair exactly once and in order.
     """
@@ -214,7 +212,7 @@ class _BagPlayback:
         self._playback = self._device.as_playback()
         # Frames handed over by the SDK's threads. Blocking in the callback is what holds a
         # non-real-time playback back, but only once resume() has returned: resume() waits for
-        # the reader, so a callback blocked before then would stall it (10 s, seen here).
+        # the reader, so a callback blocked before then would stall it.
         self._pending: deque[Any] = deque()
         self._room = threading.Condition()
         self._armed = False

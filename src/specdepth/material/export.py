@@ -9,12 +9,10 @@
 
 All values in [0, 1]; linear RGB is the Principled BSDF / glTF ``baseColorFactor`` space, sRGB
 what a colour picker shows. A 4-output network (thesis' second experiment) does not estimate
-metallic: it is written as 0 with ``"metallic_estimated": false``.
-
-``material.gltf``: a valid glTF 2.0 asset holding one ``pbrMetallicRoughness`` material (no
-meshes), which glTF tools import or whose material block can be pasted into another asset.
-``material.mtl``: Wavefront MTL with ``Kd`` (linear base colour), the PBR extension's ``Pr``
-(roughness) and ``Pm`` (metallic), and a Phong approximation (``Ns``, ``Ks``) for older readers.
+metallic: it is written as 0 with ``"metallic_estimated": false``. ``material.gltf``: a valid glTF
+2.0 asset holding one ``pbrMetallicRoughness`` material (no meshes). ``material.mtl``: Wavefront
+MTL with ``Kd`` (linear base colour), the PBR extension's ``Pr`` (roughness) and ``Pm``
+(metallic), and a Phong approximation (``Ns``, ``Ks``) for older readers.
 """
 
 from __future__ import annotations
@@ -23,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from specdepth.colorspace import linear_to_srgb
+from specdepth.colorspace import linear_to_srgb, linear_to_srgb8
 
 
 def srgb_hex(linear_rgb) -> str:
@@ -32,8 +30,7 @@ def srgb_hex(linear_rgb) -> str:
     >>> srgb_hex([1.0, 0.2159, 0.0])
     '#ff8000'
     """
-    s = np.round(linear_to_srgb(np.asarray(linear_rgb, dtype=np.float64)) * 255.0).astype(int)
-    return "#" + "".join(f"{int(v):02x}" for v in s)
+    return "#" + "".join(f"{int(v):02x}" for v in linear_to_srgb8(linear_rgb))
 
 
 def material_record(values: dict[str, float], model: str, extra: dict | None = None) -> dict:
@@ -76,7 +73,7 @@ def mtl_text(record: dict, name: str = "estimated_material") -> str:
 def write_outputs(outdir: str | Path, record: dict, name: str = "estimated_material") -> list[Path]:
     """Write material.json, material.gltf and material.mtl into ``outdir`` (atomically); return the paths."""
     from specdepth.io.atomic import atomic_write
-    from specdepth.jsonfile import write_json
+    from specdepth.io.jsonfile import write_json
 
     outdir = Path(outdir)
     paths = [outdir / "material.json", outdir / "material.gltf", outdir / "material.mtl"]

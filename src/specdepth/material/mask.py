@@ -2,18 +2,16 @@
 
 Three ways, in the order ``specdepth material`` tries them:
 
-1. ``--mask MASK``: a PNG/JPEG of the photo's size; object = pixels >= 128 (any channel of an
-   RGB mask). :func:`read_mask`.
-2. ``--depth DEPTH --intrinsics J``: :func:`mask_from_depth` — the table plane is fitted to the
-   back-projected depth by RANSAC (scikit-image's ``ransac``, seeded), points more than
-   ``min_height_m`` above it (on the camera's side) are candidate object pixels, and the
-   connected region nearest the camera (smallest median depth, at least 0.2 % of the image) is
-   the object; gaps of missing depth (shiny surfaces) are closed (5x5) and interior holes filled.
-3. Neither: :func:`mask_grabcut` — OpenCV's GrabCut started from a centred rectangle covering
-   ``rect_fraction`` of each side (the object is assumed to sit in the middle of the photo and not
-   touch the borders), on a copy at most 320 px wide; the region at (or nearest) the centre is kept,
-   holes are filled. Deterministic (OpenCV's RNG is seeded).
-
+1. A mask file: a PNG/JPEG of the photo's size; object = pixels >= 128 (any channel of an RGB
+   mask). :func:`read_mask`.
+2. Depth and intrinsics: :func:`mask_from_depth` — the table plane is fitted to the back-projected
+   depth by RANSAC (scikit-image's ``ransac``, seeded), points more than ``min_height_m`` above it
+   (on the camera's side) are candidates, and the connected region nearest the camera (smallest
+   median depth, at least 0.2 % of the image) is the object; gaps of missing depth (shiny
+   surfaces) are closed (5x5) and interior holes filled.
+3. Neither: :func:`mask_grabcut` — OpenCV's GrabCut from a centred rectangle covering
+   ``rect_fraction`` of each side (the object sits mid-photo, clear of the borders), on a copy at
+   most 320 px wide; the region at (or nearest) the centre is kept, holes filled; deterministic.
 :func:`check_mask` refuses an empty or full mask and a mask of another size (InputError).
 """
 

@@ -111,12 +111,12 @@ def render_description(description: dict) -> tuple[np.ndarray, np.ndarray]:
     """(uint8 (H, W, 3) sRGB colour, bool (H, W) object mask) of a description, rendered with the
     generator's Cycles settings (:func:`specdepth.scene.blender.render.render_passes`)."""
     require_blender()
-    from specdepth.colorspace import linear_to_srgb
+    from specdepth.colorspace import linear_to_srgb8
     from specdepth.scene.blender.render import render_passes
 
     with tempfile.TemporaryDirectory(prefix="specdepth-preview-") as work, _quiet():
         _, passes = render_passes(description, Path(work))
-    rgb = np.round(linear_to_srgb(passes["rgb"]) * 255.0).astype(np.uint8)
+    rgb = linear_to_srgb8(passes["rgb"])
     return rgb, np.round(passes["index"]) == 1
 
 

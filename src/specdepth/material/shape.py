@@ -9,11 +9,9 @@ primitive shape"; we pick the primitive whose silhouette is most like the object
 - hull simplified to <= 5 corners (Douglas-Peucker, 3 % of its perimeter) -> ``cube``
 - otherwise                                                        -> ``cylinder``
 
-On 200 generated material scenes this named spheres, tori and boxes mostly right and confused
-cylinders, tubes and the monkey (see the issue note).
-
 These are the training primitives of :mod:`specdepth.scene.catalog`. It is a guess for a
-preview, not a measurement; ``specdepth material --shape`` overrides it.
+preview, not a measurement (how well it guesses: docs/material/notes.md); ``specdepth material
+--shape`` overrides it.
 """
 
 from __future__ import annotations

@@ -1,34 +1,18 @@
-"""specdepth.nets: the normal and boundary networks (thesis III.3) — models, losses, datasets,
-training, inference and ONNX export.
+"""specdepth.nets: the networks (thesis III.3, IV.3) — models, losses, datasets, training,
+inference and ONNX export. The only sub-package that imports ``torch`` (extra ``[train]``), and
+only where it must: ``predict`` with ONNX Runtime, ``padding``, ``card``, ``samples``, ``config``,
+``evaluate`` and ``material_predict`` run without it, so the core install runs shipped ``.onnx``
+networks. Tensors are (B, C, H, W); numpy images (H, W, C). Modules, one job each:
 
-The only sub-package that imports ``torch`` (extra ``[train]``), and only where it must:
-:mod:`~specdepth.nets.predict` with the ONNX Runtime backend, :mod:`~specdepth.nets.padding`,
-:mod:`~specdepth.nets.card`, :mod:`~specdepth.nets.samples`, :mod:`~specdepth.nets.config` and
-:mod:`~specdepth.nets.evaluate` run without it, so the core install runs (and scores) shipped
-``.onnx`` networks.
-
-Modules, one job each:
-
-- ``models``: :func:`build_model` — U-Net or DeepLabV3 (segmentation_models_pytorch) with a
-  normal head (3 channels, L2-normalised), a boundary head (1 channel, logits) or both on one
-  encoder.
-- ``losses``: 1 - cos (or the angle) for normals; BCE with 10x weight on boundary pixels.
-- ``samples``: sample folders of ``specdepth generate`` as numpy arrays, crop/resize;
-  ``data``: the torch Dataset over them, with augmentation.
-- ``train``: the training loop (:class:`~specdepth.nets.config.TrainConfig`, :func:`train`),
-  checkpoints in ``checkpoint``, torchrun/DDP set-up in ``distributed``.
-- ``predict``: :func:`load_predictor` (PyTorch or ONNX Runtime), ``export``: :func:`export_onnx`.
-- ``card``: the weights format — ``<name>.safetensors`` + ``<name>.json`` model card with the
-  file's SHA-256; shipped weights live in ``specdepth/nets/weights/``.
-- ``evaluate``: metrics of a predictor over a dataset (and ClearGrasp's real frames).
-- ``cpu``: whether the CPU runs bfloat16 natively (``--bf16`` is slower where it is emulated).
-- ``material``: the material regression network (thesis IV.3: timm encoder, sigmoid head, 3 or
-  6 input channels, 5 or 4 outputs), its loss, dataset and :class:`MaterialPredictor`;
-  ``material_train``: its training loop and evaluation (same checkpoints, cards and logs).
-
-Tensors are (B, C, H, W); images in numpy are (H, W, C) as everywhere in specdepth. Normals are
-the project's convention (OpenCV camera frame, towards the camera); boundary probability 1 =
-boundary.
+- ``models``: :func:`build_model` (U-Net or DeepLabV3 with a normal head, a boundary head or
+  both on one encoder), and the weights files (``save_weights``, ``load_weights``);
+- ``card``: the weights format (``<name>.safetensors`` + ``<name>.json`` card with its SHA-256);
+- ``losses``; ``samples`` (sample folders as numpy arrays, crop/resize) and ``data`` (the torch
+  Dataset); ``config``, ``train``, ``checkpoint``, ``distributed`` (the training loop);
+- ``predict`` (:func:`load_predictor`), ``export`` (ONNX), ``evaluate`` (metrics over a
+  dataset), ``cpu`` (whether the CPU runs bfloat16 natively);
+- ``material``, ``material_train``, ``material_predict``: the material network (timm encoder,
+  sigmoid head), its training, and :class:`~specdepth.nets.material_predict.MaterialPredictor`.
 """
 
 from __future__ import annotations

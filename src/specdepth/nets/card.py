@@ -1,23 +1,18 @@
 """The weights format: ``<name>.safetensors`` (+ optionally ``<name>.onnx``) and the model card
-``<name>.json`` beside them. Shipped weights live in ``specdepth/nets/weights/``.
+``<name>.json`` beside them (strict JSON). Shipped weights live in ``specdepth/nets/weights/``::
 
-The card (strict JSON, ``"format": "specdepth.nets.card/1"``)::
-
-    {"name": "normals-unet-resnet18",
+    {"format": "specdepth.nets.card/1", "name": "normals-unet-resnet18",
      "model": {"task", "arch", "encoder", "joint_decoder", "decoder_channels", "stride", "outputs"},
      "input": {"color": "RGB uint8 / 255, then (x - mean) / std", "mean": [3], "std": [3],
                "normalization": "dataset" | "imagenet", "training_resolution": [W, H]},
-     "outputs": {"normals": "...", "boundary": "..."},
-     "training": {"data": {path, samples, generator_version, settings}, "val": {...},
-                  "stage2": {...} | null, "epochs", "epoch_selected", "seconds", "device"},
-     "settings": {the resolved TrainConfig},
-     "metrics": {validation metrics of the selected epoch},
-     "created": "2025-01-01T12:00:00Z", "versions": {"specdepth", "torch", "smp"},
-     "file": "normals-unet-resnet18.safetensors", "dtype": "float16", "sha256": "<hex>",
-     "onnx": {"file", "sha256", "opset", "max_abs_diff_vs_torch"}}   # after export_onnx
+     "outputs": {"normals": "...", "boundary": "..."}, "settings": {the resolved TrainConfig},
+     "training": {"data": {path, samples, generator_version, settings}, "val", "stage2", "epochs",
+                  "epoch_selected", "seconds", "device"}, "metrics": {validation, selected epoch},
+     "created": "<UTC time>", "versions": {"specdepth", "torch", "smp"}, "file": "<name>.safetensors",
+     "dtype": "float16", "sha256": "<hex>", "onnx": {"file", "sha256", "opset", "max_abs_diff_vs_torch"}}
 
-The loader refuses weights whose SHA-256 differs from the card's (a file swapped or damaged).
-Only :func:`save_weights` and :func:`load_weights` import torch.
+Torch-free: :func:`specdepth.nets.models.save_weights` and ``load_weights`` write and read the
+weights, refusing those whose SHA-256 differs from the card's (a file swapped or damaged).
 """
 
 from __future__ import annotations
@@ -61,7 +56,7 @@ def utc_now() -> str:
 
 def read_card(weights: str | Path) -> dict:
     """The model card beside ``weights``; InputError when it is missing or not a card."""
-    from specdepth.jsonfile import read_json
+    from specdepth.io.jsonfile import read_json
 
     weights = Path(weights)
     if not weights.is_file():
@@ -95,72 +90,6 @@ def verify_hash(weights: str | Path, card: dict) -> str:
         raise InputError(f"{weights}: SHA-256 {actual[:12]}... differs from {expected[:12]}... in its model card "
                          f"{card_path(weights).name}: the weights were changed or damaged; refusing to load them")
     return actual
-
-
-def save_weights(model, path: str | Path, card: dict, half: bool = True) -> dict:
-    """Write ``model``'s state as ``path`` (.safetensors; floating tensors as float16 when ``half``)
-    and the card beside it with file, dtype and SHA-256 filled in. Returns the card written."""
-    import torch
-    from safetensors.torch import save_file
-
-    from specdepth.io.atomic import atomic_write
-    from specdepth.jsonfile import write_json
-    from specdepth.nets.models import model_spec
-
-    path = Path(path)
-    if path.suffix != ".safetensors":
-        raise ValueError(f"weights path must end in .safetensors, got {path}")
-    state = {}
-    for key, value in model.state_dict().items():
-        value = value.detach().to("cpu")
-        if half and value.is_floating_point():
-            value = value.to(torch.float16)
-        state[key] = value.contiguous()
-    with atomic_write(path) as tmp:
-        save_file(state, str(tmp), metadata={"format": CARD_FORMAT, "name": path.stem})
-    card = dict(card)
-    card.update({"format": CARD_FORMAT, "name": path.stem, "model": model_spec(model), "file": path.name,
-                 "dtype": "float16" if half else "float32", "sha256": sha256_file(path)})
-    card.setdefault("created", utc_now())
-    card.setdefault("outputs", {name: OUTPUT_DOCS[name] for name in model.outputs})
-    card.pop("onnx", None)  # a new weights file invalidates an earlier export
-    write_json(card_path(path), card)
-    return card
-
-
-def load_weights(weights: str | Path, device: str = "cpu"):
-    """(model in eval mode, float32, on ``device``; card) from a .safetensors file whose card
-    and SHA-256 check out. InputError for a missing card, a hash mismatch, or a file that does
-    not fit the network its card describes."""
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
-    from specdepth.nets.models import model_from_spec
-
-    weights = Path(weights)
-    card = read_card(weights)
-    if weights.suffix.lower() != ".safetensors":
-        raise InputError(f"{weights}: PyTorch weights are .safetensors files (use the ONNX Runtime backend for .onnx)")
-    verify_hash(weights, card)
-    try:
-        state = load_file(str(weights))
-    except (SafetensorError, OSError, ValueError) as err:
-        raise InputError(f"{weights}: not a readable safetensors file ({err})") from None
-    try:
-        model = model_from_spec(card["model"])
-    except (KeyError, ValueError, TypeError) as err:
-        raise InputError(f"{card_path(weights)}: the model card's network cannot be built ({err})") from None
-    own = model.state_dict()
-    missing = sorted(set(own) - set(state))
-    extra = sorted(set(state) - set(own))
-    shapes = [k for k in own if k in state and tuple(own[k].shape) != tuple(state[k].shape)]
-    if missing or extra or shapes:
-        detail = "; ".join(p for p in (f"missing {missing[:3]}" if missing else "", f"unexpected {extra[:3]}" if extra else "",
-                                       f"shape differs for {shapes[:3]}" if shapes else "") if p)
-        raise InputError(f"{weights}: does not fit the {card['model'].get('arch')}-{card['model'].get('encoder')} "
-                         f"network of its model card ({detail})")
-    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()}, strict=True)
-    return model.to(device).eval(), card
 
 
 def shipped_weights() -> list[Path]:

@@ -20,7 +20,7 @@ from safetensors.torch import load_file, save_file
 
 from specdepth.errors import InputError
 from specdepth.io.atomic import atomic_write
-from specdepth.jsonfile import read_json, write_json
+from specdepth.io.jsonfile import read_json, write_json
 from specdepth.nets.card import sha256_file
 
 CHECKPOINT_FORMAT = "specdepth.nets.checkpoint/1"

@@ -39,8 +39,52 @@ class Augment:
     random_crop: bool = True  # crop position random (else centred) when the aspect ratio differs
 
 
+class RunConfig:
+    """What the training configurations (dataclasses with a ``format`` and a ``name`` field)
+    share: the weights name, and the resolved config as strict JSON with its format checked."""
+
+    #: What the messages call the config ("a specdepth <KIND> config").
+    KIND = "training"
+
+    @property
+    def weights_name(self) -> str:
+        return self.name or self.default_name()
+
+    def default_name(self) -> str:
+        raise NotImplementedError
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def checked_fields(cls, data: dict, source: str) -> dict:
+        """A copy of ``data``; InputError naming ``source`` unless it is a config of this class."""
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        if not isinstance(data, dict) or data.get("format") != fields["format"].default:
+            raise InputError(f"{source}: not a specdepth {cls.KIND} config ({fields['format'].default})")
+        unknown = sorted(set(data) - set(fields))
+        if unknown:
+            raise InputError(f"{source}: unknown config keys {unknown}")
+        return dict(data)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config"):
+        return cls(**cls.checked_fields(data, source))
+
+    def save(self, path: str | Path) -> None:
+        from specdepth.io.jsonfile import write_json
+
+        write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | Path):
+        from specdepth.io.jsonfile import read_json
+
+        return cls.from_dict(read_json(path, f"a specdepth {cls.KIND} config.json"), str(path))
+
+
 @dataclass
-class TrainConfig:
+class TrainConfig(RunConfig):
     """Everything one training run depends on. Paths are stored as given (strings)."""
 
     task: str = "normals"
@@ -86,10 +130,6 @@ class TrainConfig:
     format: str = CONFIG_FORMAT
 
     @property
-    def weights_name(self) -> str:
-        return self.name or f"{self.task}-{self.arch}-{self.encoder}"
-
-    @property
     def total_epochs(self) -> int:
         return self.epochs + (self.stage2_epochs if self.stage2_data else 0)
 
@@ -126,6 +166,9 @@ class TrainConfig:
         if problems:
             raise InputError("; ".join(problems))
 
+    def default_name(self) -> str:
+        return f"{self.task}-{self.arch}-{self.encoder}"
+
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["resolution"] = list(self.resolution)
@@ -134,40 +177,10 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> TrainConfig:
-        if not isinstance(data, dict) or data.get("format") != CONFIG_FORMAT:
-            raise InputError(f"{source}: not a specdepth training config ({CONFIG_FORMAT})")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise InputError(f"{source}: unknown config keys {unknown}")
-        data = dict(data)
+        data = cls.checked_fields(data, source)
         aug = dict(data.pop("augment", {}) or {})
         if "blur_sigma" in aug:
             aug["blur_sigma"] = tuple(aug["blur_sigma"])
         cfg = cls(**data, augment=Augment(**aug))
         cfg.resolution = tuple(cfg.resolution)
         return cfg
-
-    def save(self, path: str | Path) -> None:
-        from specdepth.jsonfile import write_json
-
-        write_json(path, self.to_dict())
-
-    @classmethod
-    def load(cls, path: str | Path) -> TrainConfig:
-        from specdepth.jsonfile import read_json
-
-        return cls.from_dict(read_json(path, "a specdepth training config.json"), str(path))
-
-
-def parse_resolution(text: str) -> tuple[int, int]:
-    """"256" -> (256, 256); "448x256" -> (448, 256) as (width, height)."""
-    try:
-        parts = [int(p) for p in text.lower().split("x")]
-    except ValueError:
-        parts = []
-    if len(parts) == 1:
-        parts = parts * 2
-    if len(parts) != 2 or min(parts) <= 0:
-        raise InputError(f"resolution {text!r}: give S (square) or WxH in pixels, e.g. 256 or 448x256")
-    return parts[0], parts[1]

@@ -1,9 +1,7 @@
 """What the CPU offers the networks: whether bfloat16 runs natively.
 
-bf16 autocast is 2-3x faster than float32 on CPUs with AMX or AVX512_BF16, and slower where
-oneDNN has to emulate it: on an AVX-512 Xeon without either, a training step of the joint
-resnet18 U-Net (128², batch 8, one thread) took 2.73 s in bf16 against 1.42 s in float32
-(benchmarks/nets.py --train, 2026-12-17).
+bf16 autocast is faster than float32 on CPUs with AMX or AVX512_BF16, and slower where oneDNN
+has to emulate it (docs/nets/notes.md).
 """
 
 from __future__ import annotations

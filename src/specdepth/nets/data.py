@@ -1,20 +1,16 @@
 """A torch Dataset over the sample folders of ``specdepth generate`` (README "Make synthetic
-training data"): ``DIR/<6-digit index>/color.png`` (8-bit sRGB), ``normals.exr`` (OpenCV camera
-frame, towards the camera) and ``boundary.png`` (255 = boundary).
+training data"): colour, normals and boundaries (:mod:`specdepth.scene.sample`).
 
-Each item, at the training resolution (W, H):
+Each item, at the training resolution (W, H): ``image`` float32 (3, H, W), (colour / 255 -
+mean) / std; ``normals`` float32 (3, H, W) unit vectors as stored (tasks normals, joint);
+``boundary`` float32 (1, H, W), 1 = boundary (tasks boundaries, joint); ``valid`` bool (H, W),
+pixels with a true normal (all of them in generated data); ``index``: the sample's position.
 
-- ``image``: float32 (3, H, W), (colour / 255 - mean) / std;
-- ``normals``: float32 (3, H, W) unit vectors as stored (tasks normals, joint);
-- ``boundary``: float32 (1, H, W), 1 = boundary (tasks boundaries, joint);
-- ``valid``: bool (H, W), pixels with a true normal (all of them in generated data);
-- ``index``: the sample's position in the dataset.
-
-Geometry: the largest centred (or, with augmentation, randomly placed) crop of the sample's
-aspect ratio W:H is cut and resized to W x H — colour by area averaging (downscale) or bilinear,
-normals by nearest neighbour (a normal is never blended across a depth edge), boundaries by
-"any boundary pixel in the footprint" when shrinking (thin lines survive) and nearest when
-enlarging. Augmentation (training only, :class:`specdepth.nets.config.Augment`) draws from
+Geometry (:func:`specdepth.nets.samples.geometry`): the largest centred (or, with augmentation,
+randomly placed) crop of aspect ratio W:H, resized to W x H — colour by area averaging or
+bilinear, normals by nearest neighbour (never blended across a depth edge), boundaries by "any
+boundary pixel in the footprint" when shrinking and nearest when enlarging. Augmentation
+(training only, :class:`specdepth.nets.config.Augment`) draws from
 ``numpy.random.default_rng((seed, epoch, index))``: the same items for any worker count and order.
 """
 
@@ -31,23 +27,8 @@ from torch.utils.data import Dataset
 
 from specdepth.errors import InputError
 from specdepth.nets.config import Augment
-from specdepth.nets.samples import (  # re-exported: the dataset's file layout and readers
-    BOUNDARY_FILE,
-    COLOR_FILE,
-    NEEDS,
-    NORMALS_FILE,
-    crop_box,
-    dataset_summary,
-    find_samples,
-    geometry,
-    read_boundary_png,
-    read_color_file,
-    read_item,
-)
+from specdepth.nets.samples import geometry, read_item
 
-__all__ = ["BOUNDARY_FILE", "COLOR_FILE", "NEEDS", "NORMALS_FILE", "SampleDataset", "blur", "color_jitter", "crop_box",
-           "dataset_mean_std", "dataset_summary", "find_samples", "geometry", "read_boundary_png", "read_color_file",
-           "read_item"]
 
 def color_jitter(rgb: np.ndarray, rng: np.random.Generator, brightness: float, contrast: float,
                  saturation: float, hue: float) -> np.ndarray:
@@ -78,7 +59,7 @@ class SampleDataset(Dataset):
     """Items of sample folders for ``task`` at ``size`` = (W, H); see the module docstring.
 
     Args:
-        folders: sample folders (from :func:`find_samples`).
+        folders: sample folders (from :func:`specdepth.nets.samples.find_samples`).
         mean, std: per-channel normalisation of colour / 255 (RGB order).
         augment: None for validation (centred crop, no augmentation), else the training
             augmentation; ``jitter`` says whether colour jitter applies.
@@ -144,7 +125,7 @@ def dataset_mean_std(folders: Sequence[Path], size: tuple[int, int], max_images:
     total_sq = np.zeros(3)
     count = 0
     for folder in list(folders)[::step]:
-        rgb = geometry({"color": read_color_file(folder)}, size, None)["color"].astype(np.float64) / 255.0
+        rgb = geometry(read_item(folder, None), size, None)["color"].astype(np.float64) / 255.0
         flat = rgb.reshape(-1, 3)
         total += flat.sum(0)
         total_sq += (flat * flat).sum(0)

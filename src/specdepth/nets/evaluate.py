@@ -1,23 +1,17 @@
 """Metrics of predicted normal and boundary maps over a dataset, with the one definition of each
-metric in :mod:`specdepth.eval.metrics` (numpy only: works with either predictor backend).
+metric in :mod:`specdepth.metrics` (numpy only: works with either predictor backend).
 
 :class:`MapMetrics` accumulates images: normals pooled over all pixels
-(:class:`~specdepth.eval.metrics.PooledNormalMetrics`) and averaged per image
-(:func:`~specdepth.eval.metrics.mean_over_images`); boundaries at 2 px tolerance — P/R/F1 at
+(:class:`~specdepth.metrics.normals.PooledNormalMetrics`) and averaged per image
+(:func:`~specdepth.metrics.common.mean_over_images`); boundaries at 2 px tolerance — P/R/F1 at
 threshold 0.5 pooled and per image, ODS F (pooled over the dataset) and OIS F. Training
-validation and ``specdepth eval-nets`` both use it.
-
-ClearGrasp's real D435 frames (``../shared/realdata/cleargrasp_d435``): its ``N-normals.exr``
-stores R, G, B = (x right, y up, z towards the viewer) — OpenGL-like camera axes — and
-(-1, -1, -1) where there is no normal. Checked here against normals computed from the frames'
-ground-truth depth: (R, -G, -B) agrees with them (median 8-20 degrees on the noisy real depth;
-every other axis order or sign is worse, flipping x alone by 45-110 degrees on x-facing
-surfaces). :func:`read_cleargrasp_normals` converts to the project's OpenCV convention.
+validation and ``specdepth eval-nets`` both use it, on generated samples
+(:func:`evaluate_folders`) and on ClearGrasp's real frames (:func:`evaluate_cleargrasp`, read by
+:mod:`specdepth.io.cleargrasp`).
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -25,18 +19,10 @@ import cv2
 import numpy as np
 
 from specdepth.errors import InputError
-from specdepth.eval.metrics import (
-    BOUNDARY_THRESHOLDS,
-    BOUNDARY_TOLERANCE_PX,
-    PooledNormalMetrics,
-    boundary_counts,
-    boundary_ods,
-    boundary_ois,
-    boundary_result,
-    mean_over_images,
-    normal_angle_errors,
-    normal_metrics,
-)
+from specdepth.metrics.boundaries import (BOUNDARY_THRESHOLDS, BOUNDARY_TOLERANCE_PX, boundary_counts, boundary_ods,
+                                          boundary_ois, boundary_result)
+from specdepth.metrics.common import mean_over_images
+from specdepth.metrics.normals import PooledNormalMetrics, normal_angle_errors, normal_metrics
 
 FLAT_KEYS = ("normal_mean", "normal_median", "normal_pct_11_25", "normal_pct_22_5", "normal_pct_30",
              "boundary_precision", "boundary_recall", "boundary_f1", "boundary_ods_f", "boundary_ods_threshold")
@@ -135,38 +121,19 @@ def evaluate_folders(predict: Callable[[np.ndarray], tuple], folders: list[Path]
 # ---------------------------------------------------------------------------------------------
 # ClearGrasp real frames
 
-_CLEARGRASP_RE = re.compile(r"^(\d+)-transparent-rgb-img\.jpg$")
-
-
-def read_cleargrasp_normals(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """ClearGrasp ``N-normals.exr`` -> (float32 (H, W, 3) OpenCV-frame unit normals towards the
-    camera, bool (H, W) valid). Stored (x, y up, z towards the viewer) becomes (x, -y, -z);
-    (-1, -1, -1) (stored where there is no normal) becomes (0, 0, 0), invalid."""
-    from specdepth.io import read_exr
-
-    channels = read_exr(path)
-    if not {"R", "G", "B"} <= channels.keys():
-        raise InputError(f"{path}: EXR channels {sorted(channels)}; expected ClearGrasp normals in R, G, B")
-    n = np.stack([channels["R"], -channels["G"], -channels["B"]], axis=2).astype(np.float32)
-    length = np.linalg.norm(n, axis=2)
-    valid = np.isfinite(length) & (np.abs(length - 1.0) < 0.1)
-    n = np.where(valid[..., None], n / np.where(valid, length, 1.0)[..., None], 0.0).astype(np.float32)
-    return n, valid
-
 
 def cleargrasp_frames(root: str | Path) -> list[dict[str, Path]]:
-    """The frames of a ClearGrasp folder: {"name", "color", "normals", "mask"} paths."""
-    root = Path(root)
-    if not root.is_dir():
-        raise InputError(f"{root}: {'not a folder' if root.exists() else 'folder not found'}; pass a ClearGrasp folder "
-                         "with N-transparent-rgb-img.jpg and N-normals.exr")
+    """The frames of a ClearGrasp folder that have normals: {"name", "color", "normals", "mask"}
+    paths (mask None where the frame has none)."""
+    from specdepth.io import cleargrasp
+
     frames = []
-    for path in sorted(root.iterdir()):
-        m = _CLEARGRASP_RE.match(path.name)
-        if m and (root / f"{m.group(1)}-normals.exr").is_file():
-            mask = root / f"{m.group(1)}-mask.png"
-            frames.append({"name": m.group(1), "color": path, "normals": root / f"{m.group(1)}-normals.exr",
-                           "mask": mask if mask.is_file() else None})
+    for name in cleargrasp.frame_names(root, "a ClearGrasp folder with N-transparent-rgb-img.jpg and N-normals.exr"):
+        path = {part: cleargrasp.frame_path(root, name, part) for part in (cleargrasp.COLOR, cleargrasp.NORMALS,
+                                                                            cleargrasp.MASK)}
+        if path[cleargrasp.NORMALS].is_file():
+            frames.append({"name": name, "color": path[cleargrasp.COLOR], "normals": path[cleargrasp.NORMALS],
+                           "mask": path[cleargrasp.MASK] if path[cleargrasp.MASK].is_file() else None})
     if not frames:
         raise InputError(f"{root}: no ClearGrasp frames (N-transparent-rgb-img.jpg with N-normals.exr)")
     return frames
@@ -178,12 +145,13 @@ def evaluate_cleargrasp(predict: Callable[[np.ndarray], tuple], root: str | Path
     the transparent objects' masks. The colour is resized to ``size`` = (W, H) (None: as stored,
     1280x720) and the truth by nearest neighbour to the same size."""
     from specdepth.io import read_color
+    from specdepth.io.cleargrasp import read_cleargrasp_mask, read_cleargrasp_normals
 
     everywhere, inside = MapMetrics(), MapMetrics()
     for frame in cleargrasp_frames(root):
         color = read_color(frame["color"])
         truth, valid = read_cleargrasp_normals(frame["normals"])
-        mask = cv2.imread(str(frame["mask"]), cv2.IMREAD_GRAYSCALE) > 127 if frame["mask"] else None
+        mask = read_cleargrasp_mask(frame["mask"]) if frame["mask"] else None
         if size is not None and tuple(size) != (color.shape[1], color.shape[0]):
             color = cv2.resize(color, tuple(size), interpolation=cv2.INTER_AREA)
             truth = cv2.resize(truth, tuple(size), interpolation=cv2.INTER_NEAREST)

@@ -1,21 +1,16 @@
 """The material network (thesis IV.3): one image regression model, masked photo -> material.
 
-A timm classifier (built with ``pretrained=False``: no download, weights come from our training)
-whose last layer gives the material values through a sigmoid, so every output is in [0, 1]:
-
-- 5 outputs (first experiment): metallic, roughness, base colour R, G, B (linear RGB);
-- 4 outputs (second experiment, data rendered with metallic 0 and a point light near the
-  camera): roughness, R, G, B.
-
-Input: (B, 3 or 6, S, S) — the masked crop, or the masked crop and the full crop
-(:func:`specdepth.material.inputs.prepare_input`), normalised per channel with the training set's
-mean/std (:func:`material_mean_std`), as the other networks are. Loss: MSE averaged over the
-outputs and the samples (:func:`material_loss`, thesis IV.3). Encoders: any timm model name;
-:data:`MATERIAL_ENCODERS` lists the ones measured here (the thesis used ``inception_v4``).
-
-Weights are saved and loaded with :mod:`specdepth.nets.card` (safetensors + model card with
-SHA-256) and exported with :func:`export_material_onnx`; :class:`MaterialPredictor`
-(:mod:`specdepth.nets.material_predict`, torch-free for ``.onnx``) runs them on a photo and a mask.
+A timm classifier (``pretrained=False``: no download, the weights come from our training) whose
+last layer gives the material values through a sigmoid, each in [0, 1]: 5 outputs (metallic,
+roughness, base colour R, G, B, linear RGB) or 4 (roughness, R, G, B: data rendered with
+metallic 0 and a point light near the camera). Input: (B, 3 or 6, S, S) — the masked crop, or
+the masked crop and the full crop (:func:`specdepth.nets.material_inputs.prepare_input`), normalised
+per channel with the training set's mean/std (:func:`material_mean_std`). Loss: MSE over the
+outputs and the samples (:func:`material_loss`). Encoders: any timm model name;
+:data:`MATERIAL_ENCODERS` lists the ones measured (docs/nets/notes.md; the thesis used
+``inception_v4``). Weights: :func:`specdepth.nets.models.save_weights`; ONNX:
+:func:`specdepth.nets.export.export_material_onnx`; on photos:
+:class:`specdepth.nets.material_predict.MaterialPredictor` (torch-free for ``.onnx``).
 """
 
 from __future__ import annotations
@@ -30,20 +25,14 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from specdepth.errors import InputError
-from specdepth.material.inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS, prepare_input
-from specdepth.material.metrics import truth_vector
+from specdepth.nets.material_inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS, prepare_input
+from specdepth.metrics.material import truth_vector
 
 TASK = "material"
 MATERIAL_OUTPUTS = {5: ("metallic", "roughness", "r", "g", "b"), 4: ("roughness", "r", "g", "b")}
-#: timm encoders measured on this machine (training step, batch 8, 128², 6 channels, 2 busy cores,
-#: bf16: resnet18 0.47 s, resnet10t 0.30 s, mobilenetv3_large_100 0.70 s, efficientnet_b0 1.08 s,
-#: inception_v4 6.6 s).
+#: timm encoders whose training step was measured (docs/nets/notes.md).
 MATERIAL_ENCODERS = ("resnet18", "resnet10t", "mobilenetv3_large_100", "efficientnet_b0", "inception_v4")
 DEFAULT_MATERIAL_ENCODER = "resnet18"
-COLOR_FILE, MASK_FILE, MATERIAL_FILE = "color.png", "mask.png", "material.json"
-OUTPUT_DOCS = {"metallic": "metallic in [0, 1]", "roughness": "roughness in [0, 1]",
-               "r": "base colour red, linear RGB in [0, 1]", "g": "base colour green, linear RGB in [0, 1]",
-               "b": "base colour blue, linear RGB in [0, 1]"}
 
 
 class MaterialNet(nn.Module):
@@ -107,10 +96,11 @@ def find_material_samples(root: str | Path, limit: int | None = None) -> list[Pa
     Raises InputError for a missing folder, no samples, or a sample without colour, mask or
     material.json."""
     from specdepth.nets.samples import find_samples
+    from specdepth.scene.sample import missing_files
 
     folders = find_samples(root, None, limit)
     for folder in folders:
-        missing = [n for n in (MASK_FILE, MATERIAL_FILE) if not (folder / n).is_file()]
+        missing = missing_files(folder, ("mask", "material"))
         if missing:
             raise InputError(f"{folder}: missing {', '.join(missing)}; material training needs a dataset made with "
                              "specdepth generate --mode material")
@@ -119,14 +109,10 @@ def find_material_samples(root: str | Path, limit: int | None = None) -> list[Pa
 
 def read_material_sample(folder: Path) -> tuple[np.ndarray, np.ndarray, dict]:
     """(colour uint8 (H, W, 3), mask bool (H, W), material dict) of one sample folder."""
-    from specdepth.io import read_color
-    from specdepth.jsonfile import read_json
+    from specdepth.scene.sample import read_sample
 
-    color = read_color(folder / COLOR_FILE)
-    mask = read_color(folder / MASK_FILE)[..., 0] >= 128
-    if mask.shape != color.shape[:2]:
-        raise InputError(f"{folder / MASK_FILE}: size differs from {COLOR_FILE}")
-    return color, mask, read_json(folder / MATERIAL_FILE, "a material.json")
+    sample = read_sample(folder, ("color", "mask", "material"))
+    return sample["color"], sample["mask"] >= 128, sample["material"]
 
 
 class MaterialDataset(Dataset):
@@ -189,52 +175,3 @@ def material_mean_std(folders: Sequence[Path], channels: int, size: int = DEFAUL
     mean = total / count
     std = np.sqrt(np.maximum(total_sq / count - mean * mean, 1e-12))
     return [round(float(v), 6) for v in mean], [round(float(v), 6) for v in std]
-
-
-# ------------------------------------------------------------------------------- inference
-
-from specdepth.nets.material_predict import MaterialPredictor  # noqa: E402  (re-exported: torch-free module)
-
-ONNX_INPUT = "image"
-
-
-def export_material_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tolerance: float = 1e-4) -> dict:
-    """Write ``out`` (.onnx: input ``image`` float32 (N, C, S, S) normalised as the card says, output
-    ``material`` (N, O) in [0, 1]) from ``weights`` and the model card beside it, with an ``onnx``
-    entry (file, sha256, opset, max_abs_diff_vs_torch). Checked under ONNX Runtime against PyTorch
-    on a random input; RuntimeError (nothing written) above ``check_tolerance``."""
-    import warnings
-
-    import onnxruntime as ort
-
-    from specdepth.io.atomic import atomic_write
-    from specdepth.jsonfile import write_json
-    from specdepth.nets.card import card_path, load_weights, sha256_file
-
-    out = Path(out)
-    if out.suffix.lower() != ".onnx":
-        raise InputError(f"{out}: the ONNX file name must end in .onnx")
-    model, card = load_weights(weights)
-    if card["model"].get("task") != TASK:
-        raise InputError(f"{weights}: not a material network")
-    size = int(card["input"]["size"])
-    x = torch.randn(2, model.in_channels, size, size, generator=torch.Generator().manual_seed(0))
-    with atomic_write(out) as tmp, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(model, (x,), str(tmp), input_names=[ONNX_INPUT], output_names=["material"],
-                          dynamic_axes={ONNX_INPUT: {0: "batch"}, "material": {0: "batch"}}, opset_version=opset,
-                          dynamo=False, do_constant_folding=True)
-        with torch.inference_mode():
-            ref = model(x).numpy()
-        got = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"]).run(None, {ONNX_INPUT: x.numpy()})[0]
-        diff = float(np.abs(ref - got).max())
-        if not diff <= check_tolerance:
-            raise RuntimeError(f"ONNX export differs from PyTorch by {diff:.3g} (> {check_tolerance}); not written")
-    entry = {"file": out.name, "sha256": sha256_file(out), "opset": opset, "max_abs_diff_vs_torch": diff,
-             "input": {"name": ONNX_INPUT, "shape": f"(N, {model.in_channels}, {size}, {size}) float32"},
-             "outputs": ["material"]}
-    new_card = dict(card) | {"onnx": entry}
-    if card_path(out) != card_path(weights):
-        new_card["source"] = {"file": Path(weights).name, "sha256": card.get("sha256")}
-    write_json(card_path(out), new_card)
-    return entry

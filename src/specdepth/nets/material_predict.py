@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from specdepth.errors import InputError
-from specdepth.material.inputs import DEFAULT_MARGIN, prepare_input
+from specdepth.nets.material_inputs import DEFAULT_MARGIN, prepare_input
 
 TASK = "material"
 
@@ -55,7 +55,7 @@ class MaterialPredictor:
             from specdepth.nets import require_torch
 
             require_torch(f"running {path.name} with PyTorch (or use its .onnx export)")
-            from specdepth.nets.card import load_weights
+            from specdepth.nets.models import load_weights
 
             self.model, _ = load_weights(path)
 

@@ -4,7 +4,7 @@ MSE averaged over outputs and samples, Adam, batch 8, the training set reshuffle
 (order from torch.randperm seeded by (seed, epoch)), ReduceLROnPlateau (x0.1 after 3 epochs
 without improvement of the validation MSE, or of the training loss without a validation set).
 Inputs normalised with the training set's own per-channel mean/std. Augmentation: crop jitter
-and mirroring only (:func:`specdepth.material.inputs.prepare_input`) — never colour jitter, the
+and mirroring only (:func:`specdepth.nets.material_inputs.prepare_input`) — never colour jitter, the
 colour is a target.
 
 ``RUN_DIR`` after a run, as for the map networks (:mod:`specdepth.nets.train`)::
@@ -17,7 +17,6 @@ colour is a target.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -28,9 +27,10 @@ import torch
 from torch.utils.data import DataLoader
 
 from specdepth.errors import InputError
-from specdepth.material.inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS
-from specdepth.material.metrics import PARAMETERS, material_metrics
+from specdepth.nets.material_inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS
+from specdepth.metrics.material import PARAMETERS, material_metrics
 from specdepth.nets.checkpoint import load_checkpoint, save_checkpoint
+from specdepth.nets.config import RunConfig
 from specdepth.nets.material import (
     DEFAULT_MATERIAL_ENCODER,
     MATERIAL_OUTPUTS,
@@ -50,8 +50,10 @@ RESUMABLE = ("epochs", "progress", "threads")
 
 
 @dataclass
-class MaterialTrainConfig:
+class MaterialTrainConfig(RunConfig):
     """Everything a material training run depends on (saved resolved as RUN_DIR/config.json)."""
+
+    KIND = "material training"
 
     data: str = ""
     output: str = ""
@@ -65,7 +67,7 @@ class MaterialTrainConfig:
     batch: int = 8
     lr: float = 1e-3
     lr_factor: float = 0.1
-    lr_patience: int = 3  # 2 cut the rate after 4 epochs on a 48-sample validation set's noise
+    lr_patience: int = 3  # epochs without improvement before the factor applies (docs/nets/notes.md)
     seed: int = 0
     bf16: bool = False
     threads: int | None = None
@@ -79,10 +81,6 @@ class MaterialTrainConfig:
     val_samples: int | None = None
     versions: dict = field(default_factory=dict)
     format: str = CONFIG_FORMAT
-
-    @property
-    def weights_name(self) -> str:
-        return self.name or f"material-{self.encoder}-{self.inputs}ch-{self.outputs}out"
 
     def check(self) -> None:
         problems = []
@@ -111,26 +109,8 @@ class MaterialTrainConfig:
         if problems:
             raise InputError("; ".join(problems))
 
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def save(self, path: str | Path) -> None:
-        from specdepth.jsonfile import write_json
-
-        write_json(path, self.to_dict())
-
-    @classmethod
-    def load(cls, path: str | Path) -> MaterialTrainConfig:
-        from specdepth.jsonfile import read_json
-
-        data = read_json(path, "a specdepth material training config.json")
-        if not isinstance(data, dict) or data.get("format") != CONFIG_FORMAT:
-            raise InputError(f"{path}: not a specdepth material training config ({CONFIG_FORMAT})")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise InputError(f"{path}: unknown config keys {unknown}")
-        return cls(**data)
+    def default_name(self) -> str:
+        return f"material-{self.encoder}-{self.inputs}ch-{self.outputs}out"
 
 
 def _versions() -> dict:
@@ -175,7 +155,7 @@ def _card(config: MaterialTrainConfig, epoch: int, metrics: dict, seconds: float
 
     return {
         "input": {"color": "sRGB uint8 / 255; square crop around the mask, resized to size x size "
-                           "(specdepth.material.inputs.prepare_input); then (x - mean) / std per channel",
+                           "(specdepth.nets.material_inputs.prepare_input); then (x - mean) / std per channel",
                   "channels": ["masked R", "masked G", "masked B"] + (["R", "G", "B"] if config.inputs == 6 else []),
                   "size": config.size, "margin": config.margin, "mean": config.mean, "std": config.std,
                   "normalization": "dataset", "training_resolution": [config.size, config.size]},
@@ -200,7 +180,7 @@ def train_material(config: MaterialTrainConfig, resume: bool = False) -> dict:
 
 
 def _train(config: MaterialTrainConfig, resume: bool) -> dict:
-    from specdepth.nets.card import save_weights
+    from specdepth.nets.models import save_weights
 
     config = resolve_config(config, resume)
     run_dir = Path(config.output)
@@ -292,7 +272,7 @@ def _train(config: MaterialTrainConfig, resume: bool) -> dict:
 
 
 def evaluate_material(predictor, folders, bf16: bool = False, batch: int = 16) -> dict:
-    """:func:`~specdepth.material.metrics.material_metrics` of a :class:`MaterialPredictor` over
+    """:func:`~specdepth.metrics.material.material_metrics` of a :class:`MaterialPredictor` over
     the sample folders (samples whose object is not visible are skipped and counted)."""
     ds = MaterialDataset(folders, predictor.channels, predictor.outputs, predictor.mean, predictor.std, predictor.size)
     pred, truth = [], []

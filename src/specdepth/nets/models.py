@@ -1,29 +1,33 @@
-"""The networks of thesis III.3: one factory, :func:`build_model`.
+"""The networks of thesis III.3: one factory, :func:`build_model`; :func:`save_weights` and
+:func:`load_weights` write and read them (format: :mod:`specdepth.nets.card`). An encoder of
+segmentation_models_pytorch (``encoder_weights=None``: no download, the weights come from our
+training) feeds a U-Net or DeepLabV3 decoder and one head per output:
 
-An encoder of segmentation_models_pytorch (built with ``encoder_weights=None``: no download, the
-weights come from our training) feeds a U-Net or DeepLabV3 decoder and one head per output:
+- ``normals``: 3 channels, L2-normalised over the channels in float32 (also under bf16): unit
+  vectors in the OpenCV camera frame, as the training data stores them;
+- ``boundary``: 1 channel of logits (the inference wrappers of :mod:`~specdepth.nets.predict`
+  and :mod:`~specdepth.nets.export` apply the sigmoid).
 
-- ``normals``: 3 channels, L2-normalised over the channel axis (in float32, also under bf16
-  autocast): unit vectors in the OpenCV camera frame, as the training data stores them.
-- ``boundary``: 1 channel of logits; apply a sigmoid for the probability (the inference
-  wrappers of :mod:`specdepth.nets.predict` and :mod:`specdepth.nets.export` do).
-
-``task="joint"`` shares one encoder between both heads (one forward pass); ``joint_decoder``
-chooses one shared decoder with two heads (cheapest) or a decoder per head.
-:class:`SpecNet.forward` returns ``{"normals": (B, 3, H, W), "boundary": (B, 1, H, W)}`` (the
-task's keys only). Inputs must be (B, 3, H, W) with H and W multiples of :attr:`SpecNet.stride`
-(32 for U-Net, 8 for DeepLabV3); :func:`specdepth.nets.padding.pad_to_multiple` pads.
+``task="joint"`` shares one encoder between both heads; ``joint_decoder`` chooses one shared
+decoder (cheapest) or a decoder per head. :class:`SpecNet.forward` maps (B, 3, H, W), H and W
+multiples of :attr:`SpecNet.stride` (32 for U-Net, 8 for DeepLabV3;
+:func:`specdepth.nets.padding.pad_to_multiple` pads), to ``{"normals": (B, 3, H, W),
+"boundary": (B, 1, H, W)}`` (the task's keys only).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from specdepth.errors import InputError
 from specdepth.nets import ARCHS, ENCODERS, JOINT_DECODERS, TASKS
+from specdepth.nets.card import CARD_FORMAT, OUTPUT_DOCS, card_path, read_card, sha256_file, utc_now, verify_hash
+
 OUTPUTS = {"normals": ("normals",), "boundaries": ("boundary",), "joint": ("normals", "boundary")}
 CHANNELS = {"normals": 3, "boundary": 1}
 DEFAULT_UNET_DECODER = (256, 128, 64, 32, 16)
@@ -100,6 +104,13 @@ class SpecNet(nn.Module):
         return out
 
 
+def is_known_encoder(name: str) -> bool:
+    """Whether smp can build the encoder ``name`` (one of its names, or ``tu-<timm model>``)."""
+    import segmentation_models_pytorch as smp
+
+    return name in smp.encoders.get_encoder_names() or name.startswith("tu-")
+
+
 def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_decoder: str = "shared",
                 decoder_channels: Sequence[int] | int | None = None, seed: int | None = None) -> SpecNet:
     """The network for ``task`` ("normals" | "boundaries" | "joint").
@@ -108,7 +119,7 @@ def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_
         arch: "unet" (stride 32) or "deeplabv3" (output stride 8; needs batch >= 2 in training,
             its ASPP pooling runs BatchNorm on 1x1 maps).
         encoder: an smp encoder name, e.g. one of :data:`ENCODERS`. Weights are random
-            (``encoder_weights=None``); load trained ones with :func:`specdepth.nets.card.load_weights`.
+            (``encoder_weights=None``); load trained ones with :func:`load_weights`.
         joint_decoder: for "joint": "shared" (one decoder, two heads) or "separate".
         decoder_channels: U-Net: the five decoder widths (default (256, 128, 64, 32, 16));
             DeepLabV3: the ASPP width (default 256). Small values make tiny test models.
@@ -117,15 +128,13 @@ def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_
     Raises:
         ValueError: an unknown task, arch, joint_decoder or encoder name.
     """
-    import segmentation_models_pytorch as smp
-
     if task not in TASKS:
         raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {', '.join(ARCHS)}, got {arch!r}")
     if joint_decoder not in JOINT_DECODERS:
         raise ValueError(f"joint_decoder must be one of {', '.join(JOINT_DECODERS)}, got {joint_decoder!r}")
-    if encoder not in smp.encoders.get_encoder_names() and not encoder.startswith("tu-"):
+    if not is_known_encoder(encoder):
         raise ValueError(f"unknown encoder {encoder!r}; candidates: {', '.join(ENCODERS)} "
                          "(or any name in segmentation_models_pytorch.encoders.get_encoder_names(), or tu-<timm model>)")
     if seed is not None:
@@ -168,3 +177,69 @@ class InferenceNet(nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
         out = self.model(x)
         return tuple(torch.sigmoid(out[name].float()) if name == "boundary" else out[name] for name in self.outputs)
+
+
+# ------------------------------------------------------------------ weights files (nets.card)
+
+
+def save_weights(model, path: str | Path, card: dict, half: bool = True) -> dict:
+    """Write ``model``'s state as ``path`` (.safetensors; floating tensors as float16 when ``half``)
+    and the card beside it with file, dtype and SHA-256 filled in. Returns the card written."""
+    from safetensors.torch import save_file
+
+    from specdepth.io.atomic import atomic_write
+    from specdepth.io.jsonfile import write_json
+
+    path = Path(path)
+    if path.suffix != ".safetensors":
+        raise ValueError(f"weights path must end in .safetensors, got {path}")
+    state = {}
+    for key, value in model.state_dict().items():
+        value = value.detach().to("cpu")
+        if half and value.is_floating_point():
+            value = value.to(torch.float16)
+        state[key] = value.contiguous()
+    with atomic_write(path) as tmp:
+        save_file(state, str(tmp), metadata={"format": CARD_FORMAT, "name": path.stem})
+    card = dict(card)
+    card.update({"format": CARD_FORMAT, "name": path.stem, "model": model_spec(model), "file": path.name,
+                 "dtype": "float16" if half else "float32", "sha256": sha256_file(path)})
+    card.setdefault("created", utc_now())
+    card.setdefault("outputs", {name: OUTPUT_DOCS[name] for name in model.outputs})
+    card.pop("onnx", None)  # a new weights file invalidates an earlier export
+    write_json(card_path(path), card)
+    return card
+
+
+def load_weights(weights: str | Path, device: str = "cpu"):
+    """(model in eval mode, float32, on ``device``; card) from a .safetensors file whose card
+    and SHA-256 check out. InputError for a missing card, a hash mismatch, or a file that does
+    not fit the network its card describes."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+
+    weights = Path(weights)
+    card = read_card(weights)
+    if weights.suffix.lower() != ".safetensors":
+        raise InputError(f"{weights}: PyTorch weights are .safetensors files (use the ONNX Runtime backend for .onnx)")
+    verify_hash(weights, card)
+    try:
+        state = load_file(str(weights))
+    except (SafetensorError, OSError, ValueError) as err:
+        raise InputError(f"{weights}: not a readable safetensors file ({err})") from None
+    try:
+        model = model_from_spec(card["model"])
+    except (KeyError, ValueError, TypeError) as err:
+        raise InputError(f"{card_path(weights)}: the model card's network cannot be built ({err})") from None
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    extra = sorted(set(state) - set(own))
+    shapes = [k for k in own if k in state and tuple(own[k].shape) != tuple(state[k].shape)]
+    if missing or extra or shapes:
+        detail = "; ".join(p for p in (f"missing {missing[:3]}" if missing else "", f"unexpected {extra[:3]}" if extra else "",
+                                       f"shape differs for {shapes[:3]}" if shapes else "") if p)
+        raise InputError(f"{weights}: does not fit the {card['model'].get('arch')}-{card['model'].get('encoder')} "
+                         f"network of its model card ({detail})")
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()}, strict=True)
+    return model.to(device).eval(), card

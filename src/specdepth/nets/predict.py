@@ -85,7 +85,7 @@ class TorchPredictor(Predictor):
     def __init__(self, path: Path, device: str = "cpu", bf16: bool = False, threads: int | None = None) -> None:
         import torch
 
-        from specdepth.nets.card import load_weights
+        from specdepth.nets.models import load_weights
 
         if threads:
             torch.set_num_threads(int(threads))

@@ -1,7 +1,7 @@
-"""Sample folders of ``specdepth generate`` as numpy arrays, and their crop/resize to a
-network's resolution — torch-free, so evaluation with ONNX Runtime runs on the core install.
-:mod:`specdepth.nets.data` builds the training Dataset on top (see its docstring for the
-geometry and the files read).
+"""Sample folders of ``specdepth generate`` as numpy arrays (read by
+:func:`specdepth.scene.sample.read_sample`), and their crop/resize to a network's resolution —
+torch-free, so evaluation with ONNX Runtime runs on the core install. :mod:`specdepth.nets.data`
+builds the training Dataset on top (see its docstring for the geometry).
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import numpy as np
 
 from specdepth.errors import InputError
 
-COLOR_FILE, NORMALS_FILE, BOUNDARY_FILE = "color.png", "normals.exr", "boundary.png"
-NEEDS = {"normals": (COLOR_FILE, NORMALS_FILE), "boundaries": (COLOR_FILE, BOUNDARY_FILE),
-         "joint": (COLOR_FILE, NORMALS_FILE, BOUNDARY_FILE), None: (COLOR_FILE,)}
+#: The sample parts (:data:`specdepth.scene.sample.FILES`) each task needs; None: colour only.
+NEEDS = {"normals": ("color", "normals"), "boundaries": ("color", "boundary"),
+         "joint": ("color", "normals", "boundary"), None: ("color",)}
 
 
 def find_samples(root: str | Path, task: str | None = "joint", limit: int | None = None) -> list[Path]:
@@ -24,41 +24,26 @@ def find_samples(root: str | Path, task: str | None = "joint", limit: int | None
 
     Raises InputError for a missing folder, no samples, or a sample that lacks a file."""
     from specdepth.scene.dataset import sample_folders
+    from specdepth.scene.sample import FILES, missing_files
 
     folders = sample_folders(root, limit)
     for folder in folders:
-        missing = [name for name in NEEDS[task] if not (folder / name).is_file()]
+        missing = missing_files(folder, NEEDS[task])
         if missing:
             raise InputError(f"{folder}: missing {', '.join(missing)}; the {task or 'colour'} task needs "
-                             f"{', '.join(NEEDS[task])}")
+                             f"{', '.join(FILES[p] for p in NEEDS[task])}")
     return folders
 
 
-def read_boundary_png(path: Path) -> np.ndarray:
-    """bool (H, W): the stored boundary mask (255 = boundary; read as value >= half the range)."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise InputError(f"{path}: not readable as an image")
-    if image.ndim == 3:
-        image = image[..., 0]
-    top = 65535 if image.dtype == np.uint16 else 255
-    return image >= (top + 1) // 2
-
-
-def read_item(folder: Path, task: str) -> dict[str, np.ndarray]:
+def read_item(folder: Path, task: str | None) -> dict[str, np.ndarray]:
     """The arrays of one sample that ``task`` needs, at the stored size: color uint8 (H, W, 3),
     normals float32 (H, W, 3), boundary bool (H, W)."""
-    from specdepth.io import read_color, read_normals
+    from specdepth.scene.sample import boundary_mask, read_sample
 
-    out = {"color": read_color(folder / COLOR_FILE)}
-    if task in ("normals", "joint"):
-        out["normals"] = read_normals(folder / NORMALS_FILE, out["color"].shape[:2])
-    if task in ("boundaries", "joint"):
-        boundary = read_boundary_png(folder / BOUNDARY_FILE)
-        if boundary.shape != out["color"].shape[:2]:
-            raise InputError(f"{folder / BOUNDARY_FILE}: size differs from {COLOR_FILE}")
-        out["boundary"] = boundary
-    return out
+    item = read_sample(folder, NEEDS[task])
+    if "boundary" in item:
+        item["boundary"] = boundary_mask(item["boundary"])
+    return item
 
 
 def crop_box(height: int, width: int, size: tuple[int, int], rng: np.random.Generator | None) -> tuple[int, int, int, int]:
@@ -101,13 +86,6 @@ def geometry(item: dict[str, np.ndarray], size: tuple[int, int], rng: np.random.
                 arr = arr * np.array([-1.0, 1.0, 1.0], dtype=np.float32)
         out[key] = np.ascontiguousarray(arr)
     return out
-
-
-def read_color_file(folder: Path) -> np.ndarray:
-    """uint8 (H, W, 3) RGB colour of a sample folder."""
-    from specdepth.io import read_color
-
-    return read_color(folder / COLOR_FILE)
 
 
 def dataset_summary(root: str | Path, samples: int) -> dict:

@@ -1,21 +1,18 @@
 """The training loop (thesis III.3): Adam (lr 1e-4), ReduceLROnPlateau (x0.1 after 2 epochs
-without improvement of the validation loss — the training loss when there is no validation set),
-the training set reshuffled every epoch, optionally a second stage on a second dataset at a lower
-learning rate.
+without improvement of the validation loss, else the training loss), the training set reshuffled
+every epoch, optionally a second stage on a second dataset at a lower learning rate.
 
 ``RUN_DIR`` after a run::
 
     config.json                 the resolved TrainConfig (mean/std used, sample counts, versions)
-    log.csv                     one row per epoch: losses, lr, validation metrics, seconds per
-                                step (compute) and per batch waited for data, samples trained on
-    checkpoint.safetensors/.json  last epoch: model + optimiser + scheduler + epoch (no pickle)
-    <name>.safetensors/.json    weights of the best epoch (float16) and their model card
+    log.csv                     per epoch: losses, lr, validation metrics, step/data seconds, samples
+    checkpoint.safetensors/.json  last epoch: model, optimiser, scheduler, epoch (no pickle)
+    <name>.safetensors/.json    the best epoch's weights (float16) and model card
 
-Determinism: initial weights from ``seed``; epoch e's order from torch.randperm with a
-generator seeded by (seed, e); augmentation from (seed, e, index); torch's global RNG (dropout)
-reseeded by (seed, e, rank) at each epoch. So a resumed run repeats the uninterrupted one.
-Under ``torchrun`` (WORLD_SIZE > 1) each process trains on its DistributedSampler share
-(``batch`` is per process) and rank 0 validates and writes.
+Determinism: initial weights from ``seed``; epoch e's order from torch.randperm seeded by
+(seed, e); augmentation from (seed, e, index); torch's global RNG (dropout) reseeded by (seed, e,
+rank) each epoch: a resumed run repeats the uninterrupted one. Under ``torchrun`` each process
+trains on its DistributedSampler share (``batch`` per process); rank 0 validates and writes.
 """
 
 from __future__ import annotations
@@ -35,10 +32,11 @@ from specdepth.nets import distributed
 from specdepth.nets.checkpoint import exists as checkpoint_exists
 from specdepth.nets.checkpoint import load_checkpoint, save_checkpoint
 from specdepth.nets.config import IMAGENET_MEAN, IMAGENET_STD, TrainConfig
-from specdepth.nets.data import SampleDataset, dataset_mean_std, dataset_summary, find_samples
+from specdepth.nets.data import SampleDataset, dataset_mean_std
 from specdepth.nets.evaluate import FLAT_KEYS, MapMetrics
 from specdepth.nets.losses import task_loss
 from specdepth.nets.models import build_model
+from specdepth.nets.samples import dataset_summary, find_samples
 
 CONFIG_FILE, LOG_FILE = "config.json", "log.csv"
 LOG_COLUMNS = ("epoch", "stage", "lr", "train_loss", "train_normal_loss", "train_boundary_loss", "val_loss") + tuple(
@@ -314,7 +312,7 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
                     "step_seconds": step_s / steps, "data_seconds": data_s / steps, "samples": seen * world.size}
             if world.main:
                 if improved:
-                    from specdepth.nets.card import save_weights
+                    from specdepth.nets.models import save_weights
 
                     metrics = {"loss": monitored, **val_metrics}
                     save_weights(model, run_dir / f"{config.weights_name}.safetensors",

@@ -23,11 +23,10 @@ class CorrectionConfig:
 
     ``normals_step_on_predicted``: whether removal step (b) (normal disagreement) also runs when
     the normals come from the shipped network rather than from the caller. Off by default: the
-    thesis's 30° test assumes normals that are "almost always" within 30° of the truth; ours are
-    not (17.9° mean, 86 % within 30° on synthetic validation; 32.7° mean on real ClearGrasp
-    frames), and on the validation scenes (val424, seed 300, 12 frames) the step removed 34 % of
-    the correct object depth and 11 % of the wrong, raising the object RMSE from 36.7 to 53.2 mm.
-    Given normals (ground truth, a better network) keep the step as configured in ``cleanup``.
+    thesis's 30° test assumes normals that are "almost always" within 30° of the truth; the
+    network's are not, and on validation scenes the step removed more correct object depth than
+    wrong (docs/pipeline/notes.md). Given normals (ground truth, a better network) keep the step
+    as configured in ``cleanup``.
     """
 
     cleanup: CleanupConfig | None = field(default_factory=CleanupConfig)  # None: keep all raw depth

@@ -23,10 +23,9 @@ from specdepth.errors import InputError
 from specdepth.nets.card import WEIGHTS_DIR
 
 #: The shipped joint normals + boundary network (``specdepth/nets/weights/``): the ONNX graph,
-#: run by ONNX Runtime (core install, no PyTorch). At the 245x139 input of a 424x240 frame it
-#: took 173 ms against PyTorch's 2.0 s (fp32) / 2.2 s (bf16) on this 2-core machine while other
-#: jobs ran (median of 6, interleaved; 0.004° from PyTorch fp32): torch's thread pool suffers
-#: from any other load. The .safetensors (same weights, float16) runs with ``--weights``.
+#: run by ONNX Runtime (core install, no PyTorch; also much faster than PyTorch on a loaded
+#: machine, docs/pipeline/notes.md). The .safetensors (same weights, float16) runs with
+#: ``--weights``.
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "joint-unet-resnet18.onnx"
 #: Never shrink the network input below this many pixels on its short side (the U-Net's stride
 #: is 32: fewer than ~64 pixels leave it almost no spatial context).

@@ -12,7 +12,7 @@ from specdepth.camera import Intrinsics
 from specdepth.geometry.backproject import point_cloud
 from specdepth.io import (write_boundaries_png, write_depth_npy, write_depth_png, write_normals_png,
                           write_point_cloud_ply)
-from specdepth.jsonfile import write_json
+from specdepth.io.jsonfile import write_json
 from specdepth.pipeline.correct import CorrectionResult
 from specdepth.viz import comparison_figure
 

@@ -1,23 +1,17 @@
 """What the generator can put in a scene: shape, texture and environment kinds, with their splits.
 
-Everything here is plain data shared by the sampler (what to draw) and the validator (what is
-allowed); the Blender layer maps each kind to meshes and nodes.
-
-Splits: ``"train"`` shapes/textures build training scenes; ``"heldout"`` ones never appear in
-them, so a held-out benchmark measures generalisation to unseen shapes and images. Procedural
-textures are shared by both splits (they are parameter families, not fixed images).
+Plain data shared by the sampler (what to draw) and the validator (what is allowed); the Blender
+layer maps each kind to meshes and nodes. ``"train"`` shapes and textures build training scenes;
+``"heldout"`` ones never appear in them, so a held-out benchmark measures generalisation to unseen
+shapes and images (procedural textures, parameter families rather than fixed images, serve both).
 
 Shapes: ``base_dims`` are the canonical bounding-box proportions (largest = 1); the sampler
-stretches each axis by up to ``stretch`` and scales the largest extent to the sampled size, and
-writes the result as ``dimensions`` in metres (Blender's ``object.dimensions``). Every shape sits
-upright with its bounding-box centre at the object origin (Blender's primitives do).
-
-Texture colour rule (Principled BSDF Base Color):
-- ``plain``: base_color.
-- procedural kinds: mix(base_color, params.color2, pattern), pattern in [0, 1].
-- ``image``: image colour x base_color (base_color is a near-white tint); grey images are
-  used as intensity.
-Texture ``scale`` is pattern repetitions per metre of the scaled object (object coordinates).
+stretches each axis by up to ``stretch``, scales the largest extent to the sampled size and writes
+the result as ``dimensions`` in metres (Blender's ``object.dimensions``). Every shape sits upright
+with its bounding-box centre at the object origin. Texture colour (Principled BSDF Base Color):
+``plain`` base_color; procedural kinds mix(base_color, params.color2, pattern), pattern in [0, 1];
+``image`` image colour x base_color (a near-white tint; grey images act as intensity). Texture
+``scale`` is pattern repetitions per metre of the scaled object (object coordinates).
 """
 
 from __future__ import annotations

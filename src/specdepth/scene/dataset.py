@@ -1,24 +1,18 @@
 """A dataset folder of rendered samples (``specdepth generate``), Blender-free.
 
-Layout: ``OUT/<6-digit index>/`` per sample (written by
-:func:`specdepth.scene.blender.render_sample`, which renders into ``OUT/.<index>.tmp-<hex>`` and
-renames it when complete, so a sample folder exists complete or not at all), plus
-``OUT/dataset.json``::
+Layout: ``OUT/<6-digit index>/`` per sample (:func:`specdepth.scene.blender.render_sample`
+renders into ``OUT/.<index>.tmp-<hex>`` and renames it when complete, so a sample folder exists
+complete or not at all), plus ``OUT/dataset.json``: ``format`` ("specdepth.dataset/1"),
+``generator_version`` (the scene sampler's), ``specdepth_version`` (informative, not compared),
+``settings`` (SamplingSettings.to_dict() + mode, seed, camera_preset, resolution), ``count``
+(the largest count asked for so far), ``complete`` (sample folders present among indices
+0 .. count-1) and ``mixed`` (true once ``force`` wrote into a folder of other settings).
 
-    {"format": "specdepth.dataset/1",
-     "generator_version": "specdepth.scene.sampling/2",   # the scene sampler's version
-     "specdepth_version": "0.1.0",                         # informative, not compared
-     "settings": {...},   # SamplingSettings.to_dict() + mode, seed, camera_preset, resolution
-     "count": 100,        # samples asked for (the largest --count so far)
-     "complete": 42,      # sample folders present among indices 0 .. count-1
-     "mixed": false}      # true once --force wrote into a folder of other settings
-
-Sample ``i`` depends only on (seed, i, settings), so any subset can be (re)rendered in any order
-and a dataset can be extended by a larger count. A folder made by another generator version or
-with other settings is refused (one-line :class:`InputError` naming the differing keys) unless
-``force``. While a dataset is open for writing it holds an exclusive lock
-(``OUT/.generate.lock``), so two runs never write into one folder; opening removes the
-temporary folders a killed run left behind.
+Sample ``i`` depends only on (seed, i, settings): any subset can be (re)rendered in any order and
+a larger count extends a dataset. A folder of another generator version or other settings is
+refused (one-line :class:`InputError` naming the differing keys) unless ``force``. While open for
+writing a dataset holds an exclusive lock (``OUT/.generate.lock``), so two runs never write into
+one folder; opening removes the temporary folders a killed run left behind.
 """
 
 from __future__ import annotations
@@ -32,7 +26,7 @@ from pathlib import Path
 
 from specdepth import __version__
 from specdepth.errors import InputError
-from specdepth.jsonfile import write_json
+from specdepth.io.jsonfile import write_json
 from specdepth.scene.sampling import GENERATOR_VERSION
 from specdepth.scene.settings import SamplingSettings
 

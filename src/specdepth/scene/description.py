@@ -1,29 +1,18 @@
 """The scene description: a plain JSON object that the Blender layer builds and renders.
 
-Frames and units:
-- World: metres, right-handed, z up (Blender's). The table top is the plane z = ``table.z``
-  (0), centred on the origin, rotated by ``table.rotation_deg`` about z.
-- Camera: ``position`` and ``look_at`` (world, metres) and ``up`` (world z); the optical axis
-  points from position to look_at. Pixel geometry is ``intrinsics`` (OpenCV pinhole, pixels;
-  ``preset`` names it). In OpenCV camera axes (x right, y down, z forward):
-  z = normalise(look_at - position), x = normalise(z x up), y = z x x; Blender's camera looks
-  along its local -z with +y up, so R_blender = R_opencv @ diag(1, -1, -1) (see
-  :func:`camera_rotation`).
-- Objects: ``position`` is the bounding-box centre (world, metres), ``rotation_quat_wxyz`` a unit
-  quaternion (w, x, y, z) from the object's upright canonical pose, ``dimensions`` its
-  bounding-box size in metres along its own axes (Blender's ``object.dimensions``).
-  ``dynamic`` objects start at this drop pose and are settled by rigid-body physics
-  (``physics``); others stay put. ``pass_index`` (1..N) is the object-index pass value; the
-  table and background are 0.
-- Colours: linear RGB in [0, 1]; angles in degrees (``*_deg``); powers in watts.
+World: metres, right-handed, z up (Blender's); the table top is the plane z = ``table.z`` (0),
+centred on the origin, turned by ``table.rotation_deg`` about z. Camera: ``position``, ``look_at``
+(world, metres), ``up`` (world z), ``intrinsics`` (OpenCV pinhole, pixels; ``preset`` names it);
+in OpenCV axes z = normalise(look_at - position), x = normalise(z x up), y = z x x, and
+R_blender = R_opencv @ diag(1, -1, -1) (:func:`camera_rotation`). Objects: ``position`` is the
+bounding-box centre (world, metres), ``rotation_quat_wxyz`` the unit quaternion (w, x, y, z) from
+the upright canonical pose, ``dimensions`` the bounding box along the object's own axes (metres);
+``dynamic`` objects start there and are settled by ``physics``; ``pass_index`` (1..N) is the
+object-index value (table and background 0). Colours are linear RGB in [0, 1], angles degrees
+(``*_deg``), powers watts.
 
-Top level (all required): ``format`` (=1), ``generator_version``, ``seed``, ``index``, ``mode``
-("tabletop" | "material"), ``settings`` (the SamplingSettings that made it), ``camera``,
-``table``, ``environment``, ``objects``, ``lights``, ``physics`` (null in material mode),
-``render``. Materials: ``finish``, ``base_color``, ``metallic``, ``roughness``, ``texture``
-(``kind``, ``scale``, ``params``; see :mod:`specdepth.scene.catalog`); finish ``transparent``
-(glass, clear plastic) adds ``transmission`` (0..1) and ``ior``, its base colour being the tint
-of the light it lets through.
+The top-level keys and the materials: docs/scene/formats.md (:func:`validate_description` checks
+them).
 """
 
 from __future__ import annotations
@@ -35,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from specdepth.errors import InputError
-from specdepth.jsonfile import read_json
+from specdepth.io.jsonfile import read_json
 from specdepth.io.atomic import atomic_write
 from specdepth.scene import catalog
 from specdepth.scene.catalog import Choice

@@ -12,7 +12,7 @@ centre, which in the OpenCV pixel convention (top-left pixel centre at (0, 0)) i
   69 x 42 deg), scaled to the other sizes. We chose the colour camera, not the depth camera
   (calibrated fx ~ 427 px at 848x480, ~ 89 deg HFOV), because the generator renders the colour
   image that the networks see, and RealSense users align depth to colour; the stereo-IR
-  simulation (the ``sensor`` layer) should use :data:`D435_DEPTH_FX_848` for its IR views.
+  simulation (the ``sensor`` layer) should use :data:`specdepth.sensor.d435.D435_DEPTH_FX_848` for its IR views.
 """
 
 from __future__ import annotations
@@ -21,14 +21,11 @@ import math
 
 from specdepth.camera import Intrinsics
 from specdepth.errors import InputError
+from specdepth.sensor.d435 import D435_COLOR_FX_848
 
 #: Blender's default camera: 50 mm lens on a 36 mm wide sensor.
 BLENDER_DEFAULT_LENS_MM = 50.0
 BLENDER_DEFAULT_SENSOR_MM = 36.0
-#: D435 colour stream focal length at 848x480, pixels (typical factory calibration).
-D435_COLOR_FX_848 = 615.0
-#: D435 depth (IR) focal length at 848x480, pixels (calibrated; DESIGN.md). Not used by presets.
-D435_DEPTH_FX_848 = 427.0
 
 
 def _centred(width: int, height: int, f: float) -> Intrinsics:

@@ -27,15 +27,12 @@ GENERATOR_VERSION = "specdepth.scene.sampling/6"
 
 # Physics of the settle (recorded in each description's ``physics``; the Blender layer's
 # build.settle runs them). Bullet has no rolling resistance: with the description's damping
-# alone, cylinders on their side and spheres rolled on (one off the table) and convex hulls
-# rocked at frame 150 (9 of 20 default scenes moved >= 1 mm in the last 10 frames). So from
-# BRAKE_AFTER_S (simulated) -- once the drops have landed (a 1 m drop takes 0.45 s) and before a
-# roll gets far -- the dynamic bodies' damping is raised to the BRAKE_* values (fractions of
-# velocity lost per second): 20 default scenes, 150 frames, max rest motion 0.14 mm.
-# A slow topple can still be under way at settle_frames (a held-out bottle: 1.7 mm and 9 deg
-# over the last 10 frames at 150 frames, 0.03 mm at 250), so the settle goes on, up to
+# alone, cylinders and spheres roll on and convex hulls rock. So from BRAKE_AFTER_S (simulated)
+# -- once the drops have landed (a 1 m drop takes 0.45 s) and before a roll gets far -- the
+# dynamic bodies' damping is raised to the BRAKE_* values (fractions of velocity lost per
+# second). A slow topple can still be under way at settle_frames, so the settle goes on, up to
 # SETTLE_EXTENSION x settle_frames, until no bounding-box corner moved more than
-# REST_TOLERANCE_M over the last 10 frames.
+# REST_TOLERANCE_M over the last 10 frames. The trials behind the values: docs/scene/notes.md.
 PHYSICS_SUBSTEPS = 10  # Bullet sub-steps per frame (cost is roughly linear in both)
 PHYSICS_SOLVER_ITERATIONS = 20
 BRAKE_AFTER_S = 1.0
@@ -46,14 +43,14 @@ REST_TOLERANCE_M = 0.0005
 _DIGITS = 6  # micrometres / 1e-6: compact JSON, far below any render's precision
 
 # Sky strength (background multiplier). Tabletop scenes keep the first range. Material scenes
-# are framed tightly on one object, so the sun-lit sky clipped it (version 4: 42 % of the
-# point-light experiment's objects were more than half pure white); their darker sky keeps the
-# object's radiance in the Standard view's range and leaves the point light the main light.
+# are framed tightly on one object, which the tabletop's sun-lit sky clips to white; their
+# darker sky keeps the object's radiance in the Standard view's range and leaves the point
+# light the main light (docs/scene/notes.md).
 SKY_STRENGTH = (0.1, 0.6)
 MATERIAL_SKY_STRENGTH = (0.015, 0.06)
 # Material mode's point light near the camera: its power follows from the irradiance E it gives
-# at the object (E = P / (4 pi d^2), W/m^2). Version 4 drew 2-30 W whatever the distance d, which
-# spanned 0.6-240 W/m^2 at 5-30 cm and clipped most close objects.
+# at the object (E = P / (4 pi d^2), W/m^2), so that close objects do not clip
+# (docs/scene/notes.md).
 POINT_LIGHT_IRRADIANCE_W_M2 = (0.3, 1.5)
 
 # Object finishes and their odds (ranges in sample_object_material). "mirror" objects are what
@@ -205,8 +202,7 @@ def sample_environment(rng: np.random.Generator, settings: SamplingSettings,
         light = {"position": [radius * math.cos(az), radius * math.sin(az), TABLE_TOP_Z + height],
                  "size_m": uniform(rng, (0.2, 1.0)), "color": light_tint(rng)}
         # Power ranges put a white table's radiance near 0.3-1 (Standard view): irradiance from
-        # power P at ~1.8 m is about P / (4 pi r^2) = P / 40 W/m^2, so 2-4 lights of 8-40 W. The
-        # first ranges (30-300 W; emission 2-20) gave near-white studio and dark emitter scenes.
+        # power P at ~1.8 m is about P / (4 pi r^2) = P / 40 W/m^2, so 2-4 lights of 8-40 W.
         if kind == "studio":  # area lights aimed at the table centre
             light |= {"type": "area", "look_at": [0.0, 0.0, TABLE_TOP_Z], "power_w": uniform(rng, (8.0, 40.0))}
         else:  # emissive objects (visible in reflections, not point-like)
@@ -244,7 +240,7 @@ def _color_stream(settings: SamplingSettings) -> dict | None:
 
 def _render(settings: SamplingSettings, color_stream: dict | None = None) -> dict:
     return {"engine": "CYCLES", "samples": settings.render_samples, "denoise": settings.denoise,
-            "importance_map_resolution": 256,  # DESIGN: "Automatic" cost 2.3 s per render
+            "importance_map_resolution": 256,  # a fixed map: "Automatic" is costly (docs/scene/notes.md)
             "passes": ["color", "normal", "depth", "object_index"],
             # what specdepth.sensor adds (raw_depth.png): None or {"level", "keep_ir"}
             "sensor": {"level": settings.sensor, "keep_ir": settings.keep_ir} if settings.sensor else None,
@@ -326,7 +322,7 @@ def sample_tabletop(seed: int, index: int, settings: SamplingSettings = Sampling
         obj |= {"pass_index": i + 1, "position": [x, y, z],
                 "rotation_quat_wxyz": _random_quaternion(rng), "dynamic": True}
     physics = {"settle_frames": settings.settle_frames, "fps": 24, "friction": 0.6,
-               # damping so objects come to rest within settle_frames (DESIGN: they still rolled)
+               # damping so objects come to rest within settle_frames
                "linear_damping": 0.2, "angular_damping": 0.5,
                # and the braking and rest check of the Blender layer (build.settle), recorded
                # so that scene.json alone rebuilds the same settle

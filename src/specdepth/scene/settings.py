@@ -53,7 +53,7 @@ class SamplingSettings:
     color_stream: bool = True
     render_samples: int = 16
     denoise: bool = True
-    settle_frames: int = 150  # DESIGN: objects still rolled at frame 120
+    settle_frames: int = 150  # enough for the drops to come to rest (docs/scene/notes.md)
     #: simulated D435 raw depth beside the truth (tabletop mode): None, "rules" or "stereo"
     #: (:mod:`specdepth.sensor`); ``keep_ir`` keeps the stereo level's IR pair.
     sensor: str | None = None

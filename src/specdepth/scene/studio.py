@@ -2,26 +2,15 @@
 
 Softboxes, strips, round lights and paned windows -- Blender area lights, seen in glossy
 reflections as an HDRI's light sources are -- around and above the object, over a dim backdrop,
-so that the reflection of a shaped light shows how rough a surface is.
-- Radiance: a smooth dielectric's mirror image of each key light saturates: radiance x Fresnel
-  at the reflection's incidence angle = STUDIO_CLIP_MARGIN (a light behind the object, seen
-  at grazing incidence, needs less radiance than one beside the camera).
-- Size: at least STUDIO_MIN_SOLID_ANGLE_SR, or the mirror image is sub-pixel at 128 x 128 (a
-  0.005 sr light on a 30-pixel-radius sphere: half a pixel). Each key light takes a share of
-  the exposure at the visible normal it lights best, then all are scaled so that no normal
-  the camera can see gets more than STUDIO_EXPOSURE_W_M2 from everything (backdrop, point
-  light and fill included): a matte surface of albedo a then stays below a x exposure / pi,
-  while a rough surface's lobe spreads the key lights' images below saturation. Where the
-  minimum sizes overexpose, key lights are left out (one saturating highlight shows roughness,
-  several dim ones do not) until the rest need dimming by no more than STUDIO_MIN_DIMMING.
-- Place: the object stands upright (turned about z only), so its top and its vertical faces
-  mirror directions at the camera's elevation: the first key light is, with
-  STUDIO_TOP_REFLECTION_PROBABILITY, where the camera sees it in the object's top (the
-  camera's direction mirrored about z; a strip lying along the ring, larger than the others
-  and jittered in elevation less than its own width, since a flat face mirrors one direction
-  only), each other one on that ring (strips lying along it) with STUDIO_RING_PROBABILITY --
-  as product photographers place lights -- or anywhere above; none within
-  STUDIO_MIN_CAMERA_ANGLE_DEG of the camera, where experiment 2's point light is.
+so that the reflection of a shaped light shows how rough a surface is. Each key light's mirror
+image in a smooth dielectric just saturates (STUDIO_CLIP_MARGIN) and covers at least
+STUDIO_MIN_SOLID_ANGLE_SR (else it is sub-pixel at 128 x 128); all are scaled so that no normal
+the camera sees gets more than STUDIO_EXPOSURE_W_M2, and key lights are left out where their
+minimum sizes would overexpose. The object stands upright; the first key light is, with
+STUDIO_TOP_REFLECTION_PROBABILITY, where the camera sees it in the object's top, the others on
+the ring its vertical faces mirror (STUDIO_RING_PROBABILITY) or anywhere above; none within
+STUDIO_MIN_CAMERA_ANGLE_DEG of the camera, where material mode's point light is. The rules in
+full: docs/scene/notes.md, "The photo studio".
 """
 
 from __future__ import annotations
@@ -101,7 +90,7 @@ def _light_dims(rng: np.random.Generator, kind: str, area_m2: float) -> dict:
 
 def _area_light(position, target, dims: dict, radiance: float, color) -> dict:
     """One area light aimed at ``target`` whose emitted radiance is ``radiance`` (the pixel
-    value of its mirror image; Blender's P = pi x radiance x area, measured)."""
+    value of its mirror image; Blender's P = pi x radiance x area, docs/scene/notes.md)."""
     unit = math.pi / 4 if dims["shape"] in ("DISK", "ELLIPSE") else 1.0
     area = unit * dims["size_m"] * dims["size_y_m"]
     return {"type": "area", "position": [float(x) for x in position], "look_at": [float(x) for x in target],

@@ -1,7 +1,7 @@
 """What one render process does before and while it renders, whoever started it.
 
 ``specdepth generate`` renders in worker processes: spawned ``multiprocessing`` processes on one
-machine (:mod:`specdepth.cli.generate`) or Ray actors on a cluster
+machine (:mod:`specdepth.cli.render_pool`) or Ray actors on a cluster
 (:mod:`specdepth.scene.distributed`). Both prepare the same way: Blender's console output goes
 to /dev/null, Blender's script folders are dropped from ``sys.path`` (see below), ``bpy`` is
 imported once, and then each index is rendered with

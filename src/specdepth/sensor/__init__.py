@@ -1,6 +1,6 @@
 """Depth-sensor simulation: what a RealSense D435 would have measured in a rendered scene.
 
-Two levels (issue 4): ``rules`` works from the ground-truth passes only (fast); ``stereo``
+Two levels: ``rules`` works from the ground-truth passes only (fast); ``stereo``
 renders the D435's two IR views under its dot projector and runs a stereo matcher.
 """
 

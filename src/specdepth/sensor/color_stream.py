@@ -1,26 +1,17 @@
 """What a RealSense D435's colour stream does to a clean render: a seeded image model.
 
-The generator's ``color.png`` is a denoised Cycles render: no sensor noise, edges as sharp as
-the pixel filter, no compression, and the scene's own exposure. A D435 photo (its OV2740 colour
-sensor behind its ISP) is auto-exposed, slightly blurred and then sharpened by the ISP, carries
-faint noise that in-camera denoising has made blotchy and nearly grey, and arrives as YUYV. :func:`apply_color_stream` adds these, in the order the camera causes them:
+The generator's ``color.png`` is a clean Cycles render; a D435 photo (OV2740 sensor behind its
+ISP) is auto-exposed, slightly blurred then sharpened, carries faint, blotchy, nearly grey noise
+and arrives as YUYV. :func:`apply_color_stream` adds these in the camera's order: sRGB decoded to
+linear light; exposure (auto-exposure to a target mean luma, then a random error in stops) and
+white balance (random red and blue gains); lens blur; sensor noise in linear light (variance
+``read_noise² + shot_noise² · x``, spatially correlated, per-pixel std kept) and the ISP's
+unsharp mask; clip, sRGB, the stream's 8-bit YUYV (Y'CbCr 4:2:2), optionally JPEG.
 
-1. Decode the render's sRGB to linear light (:func:`specdepth.colorspace.srgb_to_linear`).
-2. Exposure: auto-exposure scales the image so its mean luma reaches a target, then a random
-   error in stops; white balance: random gains on red and blue (green fixed).
-3. Lens and demosaicking: a Gaussian blur.
-4. Sensor noise, in linear light: variance ``read_noise² + shot_noise² · x`` at signal x, spread
-   over neighbouring pixels (demosaicking, denoising) by a Gaussian, renormalised so the
-   per-pixel std stays as stated; then the ISP's sharpening (an unsharp mask).
-5. Clip, encode to sRGB, pass through the stream's 8-bit YUYV format (Y'CbCr 4:2:2);
-   optionally JPEG-compress (OpenCV).
-
-Blur and noise are specified at a reference image height (the D435's 1280x720 stream, 720 px):
-an image of another height is resized to it (bicubic), blurred and noised there, and area-
-resized back, as the camera's ISP and the pipeline's resizing do; so one parameter set gives
-the right softness and grain at every D435 resolution (other cameras:
-:func:`reference_height_for`). Exposure, white balance and JPEG act on the
-image as it is.
+Blur and noise are specified at a reference image height (the D435's 720 px stream): another
+height is resized to it, blurred and noised there and resized back, so one parameter set fits
+every D435 resolution (other cameras: :func:`reference_height_for`). Exposure, white balance and
+JPEG act on the image as it is. Each step in full: ``docs/sensor/notes.md``.
 """
 
 from __future__ import annotations
@@ -32,7 +23,7 @@ import cv2
 import numpy as np
 
 from specdepth.colorspace import REC601_LUMA, linear_to_srgb, srgb_to_linear
-from specdepth.scene.presets import D435_COLOR_FX_848
+from specdepth.sensor.d435 import D435_COLOR_FX_848
 
 #: Last entry of the colour stream's seed sequence (``[seed, index, COLOR_STREAM_STREAM]``):
 #: keeps its draws apart from every other random stream of a sample.
@@ -168,7 +159,7 @@ def color_stream_rng(seed: int, index: int) -> np.random.Generator:
 def apply_color_stream(
     color_srgb8: np.ndarray, rng: np.random.Generator, params: ColorStreamParams = ColorStreamParams()
 ) -> np.ndarray:
-    """A clean render as the D435's colour stream would show it (module notes for the steps).
+    """A clean render as the D435's colour stream would show it (the steps: module docstring).
 
     Args:
         color_srgb8: uint8 (H, W, 3) RGB, sRGB-encoded (the generator's ``color.png``).

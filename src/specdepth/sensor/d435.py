@@ -21,9 +21,12 @@ import numpy as np
 
 from specdepth.camera import Intrinsics
 
-#: Depth (IR) focal length over colour focal length of a D435 (427 / 615 px at 848x480): the IR
-#: imagers see about 89 deg horizontally, the colour camera 69 deg.
-D435_IR_OVER_COLOR_FX = 427.0 / 615.0
+#: D435 colour stream focal length at 848x480, pixels (typical factory calibration; 69 deg HFOV).
+D435_COLOR_FX_848 = 615.0
+#: D435 depth (IR) focal length at 848x480, pixels (calibrated; DESIGN.md; 89 deg HFOV).
+D435_DEPTH_FX_848 = 427.0
+#: Depth (IR) focal length over colour focal length of a D435.
+D435_IR_OVER_COLOR_FX = D435_DEPTH_FX_848 / D435_COLOR_FX_848
 #: Camera presets that model the D435's colour stream (:mod:`specdepth.scene.presets`).
 D435_COLOR_PRESETS = ("d435_424x240", "d435_848x480", "d435_1280x720")
 
@@ -81,6 +84,6 @@ def ir_intrinsics(color: Intrinsics, preset: str | None) -> Intrinsics:
 
 def ir_intrinsics_of(camera: dict) -> Intrinsics:
     """IR intrinsics for a scene description's ``camera`` (its ``intrinsics`` and ``preset``)."""
-    from specdepth.camera.intrinsics import intrinsics_from_dict
+    from specdepth.io.intrinsics import intrinsics_from_dict
 
     return ir_intrinsics(intrinsics_from_dict(camera["intrinsics"], "camera.intrinsics"), camera.get("preset"))

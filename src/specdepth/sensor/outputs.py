@@ -17,10 +17,11 @@ import numpy as np
 from specdepth.camera import Intrinsics
 from specdepth.io.color import write_color
 from specdepth.io.depth import write_depth_png
-from specdepth.jsonfile import write_json
+from specdepth.io.jsonfile import write_json
 from specdepth.sensor.d435 import D435Rig
 
-SENSOR_FILES = ("raw_depth.png", "raw_depth.json")
+RAW_DEPTH_FILE = "raw_depth.png"  # the sample part "raw_depth" (specdepth.scene.sample)
+SENSOR_FILES = (RAW_DEPTH_FILE, "raw_depth.json")
 IR_FILES = ("ir_left.png", "ir_right.png")
 LEVELS = ("rules", "stereo")
 
@@ -41,7 +42,7 @@ def write_sensor_outputs(folder: str | Path, raw_depth_m: np.ndarray, level: str
     if ir_pair is not None:
         for name, image in zip(IR_FILES, ir_pair):
             write_color(folder / name, image)
-    write_raw_depth(folder / "raw_depth.png", raw_depth_m, rig)
+    write_raw_depth(folder / RAW_DEPTH_FILE, raw_depth_m, rig)
     write_json(folder / "raw_depth.json", {
         "level": level, "depth_unit_m": rig.depth_unit_m, "frame": "colour camera (aligned to color.png)",
         "rig": asdict(rig), "params": asdict(params) if params is not None else None,

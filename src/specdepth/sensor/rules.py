@@ -1,65 +1,18 @@
 """The rule level of the D435 sensor model: raw depth from a rendered sample's ground truth.
 
-Fast and Blender-free: every effect is a rule applied to the rendered passes (depth, normals,
-instance mask, colour) and the scene description (materials, the table plane), in the order
-the camera causes them (thesis III.1 lists what a D435 gets wrong on shiny close objects):
+Fast and Blender-free: what a D435 gets wrong on shiny close objects (thesis III.1) as rules
+applied to the rendered passes (depth, normals, mask, colour) and the scene description, in the
+order the camera causes them: 1 IR geometry (disparity d = fx_ir · B / Z), 2 range, 3 left-right
+occlusion and projector shadow, 4 grazing angles, 5 silhouettes (holes, fattening, thinning),
+6 specular surfaces (a mirror shows the table's virtual image; highlights blind the matcher),
+6b transparent surfaces (depth on the glass, of what lies behind it, or none), 7 disparity noise
+on the ASIC's subpixel grid and the 1 mm depth grid, 8 speckle removal. Random decisions come in
+blobs: each effect thresholds its own smooth Gaussian random field (a pixel drops where
+Φ(field) < p). Lengths ``*_px`` are IR pixels (the matcher's own).
 
-1. IR geometry: the left IR imager (the depth camera), the right imager and the projector sit
-   at the rig's offsets from the colour camera (:class:`~specdepth.sensor.d435.D435Rig`); the
-   IR imagers' intrinsics come from :func:`~specdepth.sensor.d435.ir_intrinsics`. Disparity
-   d = fx_ir · B / Z.
-2. Range: nothing closer than ``rig.min_range_m`` (disparity beyond the 126 searched) or
-   farther than ``rig.max_range_m``.
-3. Left-right occlusion and projector shadow (:func:`~specdepth.sensor.warp.visible_from`): a
-   point the left or the right imager cannot see gives no depth (the second also gives the
-   D435's invalid band along the left edge); a point the projector does not light has no dot
-   texture and is lost with a high probability (ambient IR sometimes still gives texture).
-4. Grazing angles: dropout whose probability rises with the angle between normal and view ray.
-5. Silhouettes: holes in a band of a few pixels along depth edges, randomly thinned, and
-   foreground / background mixing (block matching fattens the foreground by about half its
-   window; a little of the foreground's rim takes the background's depth).
-6. Specular surfaces (thesis III.1 failures 1-2): a mirror-like surface shows the virtual image
-   of what it reflects. The view ray is reflected about the normal and intersected with the
-   table plane; where it hits the table the raw depth is the virtual point's,
-   Z · (|P| + |Q - P|) / |P| (too far: the thesis's shiny box taking the table's depth); where
-   it misses, there is no depth. Glossy surfaces lose their highlights and are noisier.
-6b. Transparent surfaces (``sample["material_class"]`` == TRANSPARENT; the real ClearGrasp D435
-   frames): per blob, depth on the glass along its rim, where its normal mirrors the projector
-   into the left imager, or on a colour highlight (the dots it reflects); else the depth of the
-   first opaque surface behind it (``sample["depth_behind"]``, too far), taken a few pixels off
-   against the normal as refraction would, with a probability that falls as the gap behind the
-   glass grows; else none. The glass's silhouettes, grazing rims and shadows follow rules 3-5 as
-   any surface's.
-7. Noise: subpixel disparity noise (σZ = Z² σd / (f B)), correlated over about the matcher's
-   window and larger on curved shiny surfaces (failure 4); disparity on the ASIC's subpixel
-   grid, depth on the 1 mm grid of the raw stream.
-8. Speckle removal: small isolated islands of disparity are removed.
-
-Random decisions are made per blob, not per pixel (real holes are blobs): each effect thresholds
-its own smooth Gaussian random field at the pixel's probability (a pixel drops where
-Φ(field) < p), so a constant probability p removes a fraction p of the pixels, in patches about
-the field's correlation length wide. Lengths called ``*_px`` are IR pixels (the matcher's own);
-on the D435 colour presets one IR pixel is 615 / 427 ≈ 1.44 colour pixels.
-
-Everything happens in the colour camera's pixel grid, and the result is the raw depth aligned to
-colour: float32 (H, W) planar metres, 0 = no depth, on the ``rig.depth_unit_m`` grid (what the
-camera writes as ``raw_depth.png``, uint16 millimetres; :mod:`specdepth.sensor.outputs`).
-
-The left invalid band: a point must be seen by the right imager, 64.3 mm right of the colour
-camera. With a custom camera the IR imagers copy the colour camera, so the band is
-fx · 64.3 mm / Z colour pixels wide (the disparity plus the left imager's own 14.3 mm). With a
-D435 colour preset the IR imagers see 89 deg against colour's 69, and the band lies outside the
-colour image beyond ~0.2 m, as with a real D435's depth aligned to colour.
-
-Approximations: the reflected ray sees only the table plane (other objects, and the object
-itself, are not in the reflection), and a reflection that misses the table gives no depth (a
-real room would sometimes give a far, wrong depth); dot texture, IR albedo and ambient light
-are not modelled (dark or IR-absorbing surfaces are not harder than bright ones); the colour
-image stands in for the IR image when finding highlights; occlusion is tested against the
-surfaces the colour camera sees (glass occludes and casts projector shadows like an opaque
-surface; the real frames show such holes beside glasses); refraction is a lateral shift, not a
-ray traced through the walls. Cost: ~0.12-0.15 s a frame at 848x480 on one core of this
-machine (numba kernels, ``cache=True``).
+Everything happens in the colour camera's pixel grid: the result is the raw depth aligned to
+colour, float32 (H, W) planar metres, 0 = no depth (:mod:`specdepth.sensor.outputs` writes it).
+Each rule in full, the approximations and the calibration: ``docs/sensor/notes.md``.
 """
 
 from __future__ import annotations
@@ -73,8 +26,8 @@ import numpy as np
 from scipy.special import ndtri
 
 from specdepth.colorspace import srgb_to_linear
-from specdepth.camera.intrinsics import intrinsics_from_dict
-from specdepth.scene.material_class import TRANSPARENT
+from specdepth.io.intrinsics import intrinsics_from_dict
+from specdepth.truth import TRANSPARENT
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
 from specdepth.sensor.warp import visible_from
 
@@ -107,9 +60,9 @@ class RulesParams:
     shadow_blob_px: float = 2.0
     #: Tolerance of the visibility tests (:func:`~specdepth.sensor.warp.visible_from`): a point
     #: counts as hidden when it lies behind the surface a viewer sees by more than
-    #: ``visibility_rel_tol`` · z + ``visibility_abs_tol_m``. 2 % + 2 mm keeps a table seen at
-    #: 80-85 deg from hiding itself through resampling (1 % hid it in stripes) and still finds
-    #: a 1.4 cm step at 0.6 m.
+    #: ``visibility_rel_tol`` · z + ``visibility_abs_tol_m``: loose enough that a table seen
+    #: at a grazing angle does not hide itself through resampling, tight enough to find a
+    #: 1.4 cm step at 0.6 m (docs/sensor/notes.md).
     visibility_rel_tol: float = 0.02
     visibility_abs_tol_m: float = 0.002
 
@@ -117,9 +70,8 @@ class RulesParams:
     #: Angle between the surface normal and the ray to the left imager at which dropout starts:
     #: beyond ~75 deg the dots stretch into streaks and little IR comes back.
     grazing_start_deg: float = 75.0
-    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between). Towards the
-    #: stereo level (rendered dots, SGBM), which loses 3-16 % of a matte table at 75-80 deg and
-    #: 10-13 % at 80-85: 75-88 deg loses 6-13 and 27-47 % (70-85 deg lost 40-52 and 85-91 %).
+    #: Angle at which dropout reaches ``grazing_max_prob`` (smoothstep in between); start and
+    #: end follow the stereo level's losses on a matte table (docs/sensor/notes.md).
     grazing_full_deg: float = 88.0
     grazing_max_prob: float = 1.0
     #: Correlation length of the grazing decisions.
@@ -133,8 +85,8 @@ class RulesParams:
     #: Width of the hole band on either side of an edge: holes with probability
     #: ``edge_hole_prob`` up to this distance, falling linearly to 0 at twice it (the left-right
     #: check and the texture threshold reject windows that straddle the edge: the black
-    #: outlines of thesis Figure 29). 1.5 px and 0.4 left 8 % holes on matte objects 3 px
-    #: inside their silhouettes (the stereo level: 3 %).
+    #: outlines of thesis Figure 29); set towards the stereo level's holes inside matte
+    #: silhouettes (docs/sensor/notes.md).
     edge_hole_band_px: float = 1.0
     edge_hole_prob: float = 0.3
     #: Correlation length of the edge holes (short: the outline is ragged, "randomly thinned").
@@ -195,11 +147,8 @@ class RulesParams:
     curvature_ref_rad_per_px: float = 0.05
     #: Share of the noise variance correlated over ``noise_correlation_px`` (the matching
     #: window averages neighbouring errors); the rest is white. The total RMS is unchanged.
-    #: Calibrated on real D435 captures (benchmarks/sensor_calibration.py, plane-fit residuals
-    #: in 9x9 windows, as implied subpixel RMS): ClearGrasp 0.047 px, librealsense .bag 0.040,
-    #: UCN 0.029; the first cut (0.5 over 1 px) gave 0.078, this 0.046 (5x5: real 0.023-0.040,
-    #: sim 0.045; 21x21: real 0.061-0.107, sim 0.058 -- the real camera's long-wavelength
-    #: ripple is not modelled).
+    #: Calibrated on real D435 captures (benchmarks/sensor_calibration.py, docs/sensor/notes.md);
+    #: the real camera's long-wavelength ripple is not modelled.
     noise_correlated_fraction: float = 0.8
     noise_correlation_px: float = 4.0
     #: Subpixel grid of the reported disparity, pixels: we take the D4 ASIC's 5 fractional bits
@@ -223,8 +172,8 @@ class RulesParams:
     #: of the directions to the two is below ``on_glass_full_deg``, 0 beyond
     #: ``on_glass_zero_deg`` (smoothstep in between) — and ``on_glass_highlight_prob`` on a
     #: highlight of the colour image (found as for glossy surfaces, rule 6). Both are weak: in
-    #: the real frames glass facing the camera (normal within 10 deg of the view ray) and bright
-    #: glass are no more often correct than the rest.
+    #: the real frames glass facing the camera and bright glass are no more often correct than
+    #: the rest.
     on_glass_prob: float = 0.1
     on_glass_full_deg: float = 3.0
     on_glass_zero_deg: float = 10.0
@@ -233,8 +182,7 @@ class RulesParams:
     #: the distance (metres, at the glass's depth) to its outline (its pixels on the near side of
     #: a depth edge, rule 5; not where it stands on the table): near its outline a wall is seen
     #: obliquely, reflects strongly (Fresnel) and bends the view sharply, so it shows texture at
-    #: its own depth. In the real frames correct depth on glass
-    #: falls from ~1/3 of the pixels at the outline to ~1/8 at 15 mm inside and ~0 beyond 25 mm.
+    #: its own depth (fall-off fitted to the real frames, docs/sensor/notes.md).
     on_glass_rim_prob: float = 0.4
     on_glass_rim_m: float = 0.02
     #: Correlation length of the on-glass decisions (spots large enough to outlive rule 8).
@@ -243,9 +191,8 @@ class RulesParams:
     #: smoothstep(gap; ``see_through_full_gap_m``, ``see_through_zero_gap_m``)), gap = planar
     #: depth behind - depth of the glass, metres. Through a short gap (the foot of a glass on the
     #: table) both imagers see nearly the same refracted image of the surface behind; through a
-    #: long one their images differ and no window matches. In the real frames 73 % of the glass
-    #: pixels with a 2-4 cm gap see the table, 34 % at 6-8 cm, 20 % at 12-15 cm, none beyond
-    #: 20 cm. Nothing behind (the world): no depth.
+    #: long one their images differ and no window matches (gaps fitted to the real frames,
+    #: docs/sensor/notes.md). Nothing behind (the world): no depth.
     see_through_prob: float = 1.0
     see_through_full_gap_m: float = 0.04
     see_through_zero_gap_m: float = 0.18
@@ -259,7 +206,7 @@ class RulesParams:
     default_ior: float = 1.5
     #: Disparity noise of a see-through pixel is (1 + ``see_through_noise_gain``) times a matte
     #: surface's (``rig.subpixel_rms_px``): the matcher sees the surface behind, not the glass's
-    #: curvature (in the real frames see-through depth lies within ~3 mm of the table plane).
+    #: curvature.
     see_through_noise_gain: float = 0.0
 
     def __post_init__(self) -> None:
@@ -365,34 +312,23 @@ def _prepare(depth, normals, fx, fy, cx, cy, ox, oy, oz, fb, cos_start, cos_full
     return disp, prob
 
 
-@nb.njit(**_NB)
-def _edges(disp, jump):
-    """(fg, bg): pixels on the near / far side of a depth edge between 4-neighbours. A surface
-    pixel next to one without depth is a near side; the empty one is not marked."""
-    h, w = disp.shape
-    fg = np.zeros((h, w), np.bool_)
-    bg = np.zeros((h, w), np.bool_)
-    for v in range(h):
-        for u in range(w):
-            a = disp[v, u]
-            for k in range(2):
-                vv = v + k
-                uu = u + 1 - k
-                if vv >= h or uu >= w:
-                    continue
-                b = disp[vv, uu]
-                if a <= 0.0 and b <= 0.0:
-                    continue
-                if a <= 0.0:
-                    fg[vv, uu] = True
-                elif b <= 0.0:
-                    fg[v, u] = True
-                elif a - b > jump:
-                    fg[v, u] = True
-                    bg[vv, uu] = True
-                elif b - a > jump:
-                    fg[vv, uu] = True
-                    bg[v, u] = True
+def _edges(disp: np.ndarray, jump) -> tuple[np.ndarray, np.ndarray]:
+    """(fg, bg): pixels on the near / far side of a depth edge between 4-neighbours, whose
+    disparities differ by more than ``jump``. A surface pixel next to one without depth is a
+    near side; the empty one is not marked."""
+    fg = np.zeros(disp.shape, bool)
+    bg = np.zeros(disp.shape, bool)
+    for first, second in (((slice(None, -1), slice(None)), (slice(1, None), slice(None))),   # vertical pairs
+                          ((slice(None), slice(None, -1)), (slice(None), slice(1, None)))):  # horizontal pairs
+        a, b = disp[first], disp[second]
+        a_empty, b_empty = a <= 0.0, b <= 0.0
+        both = ~a_empty & ~b_empty
+        a_near = both & (a - b > jump)
+        b_near = both & ~a_near & (b - a > jump)
+        fg[first] |= (~a_empty & b_empty) | a_near
+        fg[second] |= (a_empty & ~b_empty) | b_near
+        bg[first] |= b_near
+        bg[second] |= a_near
     return fg, bg
 
 
@@ -608,7 +544,7 @@ def _rng_for(sample: dict, seed) -> np.random.Generator:
 
 def simulate_rules(sample: dict, rig: D435Rig = D435Rig(), params: RulesParams = RulesParams(),
                    seed: int | None = None) -> np.ndarray:
-    """Raw D435 depth for a rendered sample, by rules (module docstring).
+    """Raw D435 depth for a rendered sample, by rules (module docstring; docs/sensor/notes.md).
 
     Args:
         sample: :func:`specdepth.scene.sample.read_sample`'s dict. Needed: ``depth`` (float32
@@ -617,7 +553,7 @@ def simulate_rules(sample: dict, rig: D435Rig = D435Rig(), params: RulesParams =
             plane). Optional: ``mask`` (uint8 ids, 0 = table), ``color`` (uint8 RGB, for
             highlights), ``scene`` (materials, table, camera preset; seed and index, which are
             needed unless ``seed`` is given), ``material_class`` (uint8 (H, W),
-            :mod:`specdepth.scene.material_class`; absent = nothing transparent) and
+            :mod:`specdepth.truth`; absent = nothing transparent) and
             ``depth_behind`` (float32 (H, W) metres, the first opaque surface behind glass;
             absent = ``depth``).
         rig: the camera's geometry and matcher limits.

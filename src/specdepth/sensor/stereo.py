@@ -1,4 +1,4 @@
-"""Stereo matching of the D435's IR pair into raw depth (issue 4, the ``stereo`` level).
+"""Stereo matching of the D435's IR pair into raw depth (the ``stereo`` level).
 
 The pair comes from :func:`specdepth.scene.blender.ir.render_ir_pair` (or a real camera's
 rectified IR streams): uint8 (H, W), left and right imagers with the same intrinsics ``ir_k``,
@@ -37,11 +37,9 @@ class SGBMParams:
     The D435's own controls map onto these: its 126-disparity search (``num_disparities``,
     with > 125 dropped), "LR agreement" (``lr_check_px``, and OpenCV's cheaper
     ``disp12_max_diff``), "second peak threshold" (``uniqueness_ratio``), "remove threshold"
-    (the speckle filter). Window and penalties were chosen by measurement on rendered pairs
-    (160x120, 8 spp, matte table + objects, one phase, error against the exact table plane):
-    block 3/5/7/9/11 gave 0.19/0.17/0.16/0.16/0.17 px RMS, fill >= 99.8 % for all; P1 = 8 (OpenCV's recommendation) biased the slanted table by
-    -0.05 px (the paths prefer fronto-parallel steps), 4 by -0.01, 2 by +0.01; P2 32, 64 or 96
-    made no difference on dot texture, the smallest keeps depth edges sharpest."""
+    (the speckle filter). Window and penalties: the most accurate on rendered dot patterns, a
+    P1 below OpenCV's recommendation (which biases slanted surfaces towards fronto-parallel
+    steps) and the smallest P2 (sharpest depth edges); the trials are in docs/sensor/notes.md."""
 
     #: Searched disparities, a multiple of 16: 128 >= the D435's 126 (0..125 are kept).
     num_disparities: int = 128
@@ -53,7 +51,7 @@ class SGBMParams:
     p2_per_px: int = 32
     #: OpenCV's left-right check: the right-to-left disparity may differ by at most this (px).
     #: OpenCV derives that disparity from the left image's cost volume, so it misses many
-    #: false matches (18 % of the invalid band passed it on a dot pattern): see ``lr_check_px``.
+    #: false matches (in the left invalid band, say): see ``lr_check_px``.
     disp12_max_diff: int = 1
     #: A full left-right check (the D435's "LR agreement"): the pair is also matched right to
     #: left (flipped images) and a left pixel is kept only if the right pixel it lands on
@@ -61,12 +59,10 @@ class SGBMParams:
     lr_check_px: float = 1.0
     #: The D435's "texture threshold": a left pixel whose block_size window has a standard
     #: deviation below this (8-bit levels) has no texture to match and is dropped (the D435's
-    #: High Accuracy preset has one, its Default preset none). Without it SGBM's smoothness paths fill dark textureless patches (a mirror
-    #: that reflects the dim IR surroundings) with their neighbours' depth. 0 = off. Measured
-    #: on 3 scenes at 848x480 (0 / 3 / 5 / 8 DN): mirror-like pixels missing or > 10 mm off
-    #: 32 / 51 / 66 / 82 %, other surfaces within 1 m valid 99.5 / 98.7 / 96.6 / 91.2 %. With
-    #: the mean-intensity exposure (``IRNoise``), 20 held-out 424x240 scenes (0 / 2 / 3 / 4 DN):
-    #: holes away from depth edges 1.8 / 2.5 / 4.5 / 7.1 % (real D435 captures: 4.0-4.3 %).
+    #: High Accuracy preset has one, its Default preset none). Without it SGBM's smoothness
+    #: paths fill dark textureless patches (a mirror that reflects the dim IR surroundings)
+    #: with their neighbours' depth. 0 = off. 3 DN trades the mirrors' wrong depth against
+    #: holes on other surfaces, as many as a real D435's (docs/sensor/notes.md).
     texture_threshold_dn: float = 3.0
     #: The best matching cost must beat the second best (beyond ±1 px) by this percentage.
     uniqueness_ratio: int = 10
@@ -80,10 +76,9 @@ class SGBMParams:
     #: OpenCV's mode: 5-path SGBM (MODE_SGBM; the 8-path MODE_HH costs twice as much).
     mode: int = cv2.STEREO_SGBM_MODE_SGBM
     #: Subpixel phases: 1 = OpenCV's own subpixel (parabola on the aggregated cost, which locks
-    #: onto whole pixels: up to 0.19 px bias at half-pixel disparities, 0.13 px RMS over all
-    #: fractions, measured on shifted dot patterns); 2 also matches the pair resampled by half a
-    #: pixel and averages (the locking error, periodic in the disparity, mostly cancels:
-    #: <= 0.1 px RMS at every fraction, 0.066 on average; the D435's is ~0.08).
+    #: onto whole pixels, worst at half-pixel disparities); 2 also matches the pair resampled
+    #: by half a pixel and averages (the locking error, periodic in the disparity, mostly
+    #: cancels: below the D435's own subpixel error; docs/sensor/notes.md).
     phases: int = 2
 
 
@@ -195,7 +190,7 @@ def fill_pinholes(depth: np.ndarray, rel_tol: float = 0.02) -> np.ndarray:
     whose two horizontal (else vertical) neighbours both have depth, within ``rel_tol`` of
     each other, takes their mean. (warp_depth splats a same-size pixel as a 1 px footprint,
     and where the disparity noise spreads two neighbours' targets by more than 1 px the pixel
-    between them stays empty: 0.5 % of a matte table's pixels at 160x120.) float32 copy."""
+    between them stays empty.) float32 copy."""
     z = np.asarray(depth, dtype=np.float32)
     out = z.copy()
     hole = np.zeros(z.shape, dtype=bool)
@@ -220,10 +215,8 @@ def stereo_raw_depth(ir_left: np.ndarray, ir_right: np.ndarray, color_k: Intrins
             the D435 presets see wider than the colour camera).
         rig: stereo geometry; the left imager is at ``rig.left_ir_in_color_m`` in the colour frame.
         disparity_noise_px: extra Gaussian disparity noise (pixels RMS) before triangulation,
-            drawn from ``rng`` (0: none). Not needed for rendered pairs: measured against the
-            exact plane of a rendered matte table (160x120, 8 spp), the matcher's error is
-            already 0.09-0.14 px RMS (the D435's is ~0.08 on a wall); on fronto-parallel
-            synthetic dots 0.03-0.1 px depending on the disparity's fraction.
+            drawn from ``rng`` (0: none). Not needed for rendered pairs, whose matching error
+            is already about the D435's (docs/sensor/notes.md).
 
     Returns:
         float32 (color_k.height, color_k.width) planar depth in the colour camera frame, metres,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from specdepth.eval.metrics import normal_angle_map
+from specdepth.metrics.normals import normal_angle_map
 from specdepth.io.normals import normals_to_rgb
 from specdepth.viz.figures import plt, save_figure, side_colorbar
 

@@ -294,8 +294,8 @@ def _image_texture(params: dict) -> "bpy.types.Image":
     image = bpy.data.images.new(params["image"], w, h, alpha=False)
     rgba = np.concatenate([rgb[::-1].astype(np.float32) / 255.0, np.ones((h, w, 1), np.float32)], axis=2)
     image.pixels.foreach_set(rgba.ravel())
-    # Not packed: the render reads the in-memory pixels (measured: identical colour), and
-    # packing encoded a PNG per texture per scene (~0.1-0.5 CPU-s).
+    # Not packed: the render reads the in-memory pixels (the same colour), and packing would
+    # encode a PNG per texture per scene (docs/scene/notes.md).
     return image
 
 
@@ -446,7 +446,7 @@ def make_world(env: dict, render: dict) -> None:
         bg.inputs["Color"].default_value = (*p["background_color"], 1.0)
         for i, light in enumerate(p["lights"]):
             make_light(f"env_light_{i}", light)
-    world.cycles.sampling_method = "MANUAL"  # DESIGN: Automatic cost 2.3 s a render
+    world.cycles.sampling_method = "MANUAL"  # "Automatic" builds a costly map every render (docs/scene/notes.md)
     world.cycles.sample_map_resolution = int(render.get("importance_map_resolution", 256))
 
 
@@ -479,8 +479,7 @@ def make_light(name: str, light: dict) -> "bpy.types.Object":
         # Emitters: Blender lights rather than emissive meshes. Mesh emitters made Cycles 5.0
         # render differently in fresh processes without the light tree (its mesh-light
         # distribution), and cost more. Power matches an emission shader of strength S on the
-        # same surface: P = pi * S * area (measured: mesh / light brightness 3.21-3.24 at
-        # P = S * area, i.e. pi within the 64-sample noise).
+        # same surface: P = pi * S * area (checked against mesh emitters: docs/scene/notes.md).
         size = light.get("size_m", 0.5)
         strength = light.get("emission_strength", 5.0)
         if kind == "sphere":
@@ -657,7 +656,7 @@ def build_scene(description: dict, simulate: bool = True) -> SceneHandles:
     table_d = description["table"]
     sx, sy = table_d["size_m"]
     # A slab (top face at the object's z = 0) rather than a plane: Bullet's box for a plane has
-    # no thickness, and fast-falling objects tunnelled through it (measured: 1 in 20 scenes).
+    # no thickness, and fast-falling objects tunnelled through it (docs/scene/notes.md).
     bm = bmesh.new()
     bmesh.ops.create_cube(bm, size=1.0)
     bmesh.ops.scale(bm, vec=Vector((sx, sy, TABLE_THICKNESS_M)), verts=bm.verts)

@@ -1,47 +1,17 @@
-"""The D435's two infrared views of a built scene, lit by its dot projector (issue 4, ``stereo``).
+"""The D435's two infrared views of a built scene, lit by its dot projector (the ``stereo`` level).
 
-:func:`render_ir_pair` runs right after :func:`~specdepth.scene.blender.render.render_passes`,
-on the same built (and settled) scene, and returns the left and right IR images as uint8
-(H, W) greyscale -- the input of :func:`specdepth.sensor.stereo.stereo_raw_depth`.
+:func:`render_ir_pair` runs on the scene :func:`~specdepth.scene.blender.render.render_passes`
+built and settled, and returns the left and right IR images, uint8 (H, W) greyscale: the input
+of :func:`specdepth.sensor.stereo.stereo_raw_depth`. The model (metres, OpenCV camera axes, rig
+from :class:`~specdepth.sensor.d435.D435Rig`): two pinhole imagers shifted along the colour
+camera's x axis (an ideally rectified pair); a point spot light projecting :func:`dot_pattern`;
+ambient IR, the colour render's luminance times ``AMBIENT_IR``, reprojected into each view
+through the true depth (:func:`ambient_in_view`) when the colour passes are given, else rendered
+with dimmed lights; one auto-exposure gain for both views, shot-like noise, 8 bits
+(:func:`expose`). Each part, and why: ``docs/sensor/notes.md``, "The IR pair".
 
-Model (every length in metres, OpenCV camera axes; rig geometry from
-:class:`~specdepth.sensor.d435.D435Rig`):
-
-- Imagers: pinholes with :func:`~specdepth.sensor.d435.ir_intrinsics` at the colour camera's
-  pose translated along its x axis by ``rig.left_ir_in_color_m`` / ``rig.right_ir_in_color_m``,
-  same orientation: an ideally rectified pair, disparity is a pure x shift.
-- Projector: a point spot light (radius 0: sharp dots and shadows) at
-  ``rig.projector_in_color_m``, aimed along the camera axis, whose light node tree looks the
-  ray direction up in a random-dot image (Texture Coordinate "Normal" is the direction in the
-  light's frame, -z forward; (x, y) / -z is the projector's image plane). The image is
-  :func:`dot_pattern`: Gaussian dots (sigma ``DotPattern.sigma_px`` = 0.8 IR px, FWHM 1.9 px;
-  peaks 0.5..1) at uniformly random places, ``DotPattern.density`` (0.06) dots per IR pixel
-  -- 1,150 at 160x120, 6,100 at 424x240 -- over the IR view plus margins (the projector sits
-  25 mm beside each imager). The pattern scales with the IR pixels, so that it stays ~2 px
-  dots at any resolution. A real D435 has one fixed pattern: ``DotPattern.seed`` is fixed.
-- Ambient IR: the colour render's lighting (world, lights, emitters) times ``ambient`` (0.08);
-  materials unchanged (IR reflectance = the luminance, Rec. 709 weights of linear RGB). With
-  the colour passes given (``passes``, the default route), the IR renders see the projector
-  alone and the ambient term is the colour render's luminance reprojected into each IR view
-  through the ground-truth depth (:func:`ambient_in_view`). Why: rendered together with the
-  dimmed lights, Cycles picks one light per shading point, the rarely picked ambient lights
-  come back with large weights, and at 8 spp the IR image had 21 DN RMS of render noise
-  (projector alone: 6 DN; measured on a 160x120 studio scene), which made SGBM's disparity
-  0.35 px RMS instead of 0.16. The reprojection costs ~1 ms and is exact but for view-dependent
-  ambient effects (highlights of the dimmed lights move with the surface, not with the
-  mirror image) -- 8 % of the colour light under the projector's dots. Without ``passes``
-  the dimmed lights are rendered in Cycles instead (noisier, same cost).
-- Exposure and sensor: a linear sensor; auto-exposure holds the mean of the two exposed
-  (clipped) views at ``IRNoise.exposure_target_dn`` (one gain for both, as the D435 shares its
-  exposure; its AE holds the mean intensity of its ROI at a set point, and near dots may
-  saturate); then shot-like Gaussian noise (variance ``read_dn**2 + I / conversion``:
-  1 DN read noise, 2.2 DN at 96 DN), rounding and clipping to 8 bits.
-- Cycles: the description's samples (or ``samples``), no denoising (it wipes the dots), only
-  the combined pass, its seeds from (seed, index) and the view; pixel filter unchanged.
-
-The scene is left modified (projector added, lights dimmed, compositor replaced), which is
-fine since the generator rebuilds the scene for every sample; the scene camera and
-resolution are restored. The temporary EXRs go to a private temporary folder, removed.
+The scene is left modified (projector added, lights dimmed, compositor replaced); its camera
+and resolution are restored. The temporary EXRs go to a private folder, removed afterwards.
 """
 
 from __future__ import annotations
@@ -60,9 +30,8 @@ from scipy import ndimage
 
 from specdepth.camera import Intrinsics
 from specdepth.colorspace import srgb_to_linear
-from specdepth.io.exr import read_exr
 from specdepth.scene.blender.build import make_camera
-from specdepth.scene.blender.render import BACKGROUND_DEPTH_M, THREADS, cycles_seed, passes_to_exr
+from specdepth.scene.blender.cycles import configure_cycles, cycles_seed, depth_from_pass, pass_channels, render_exr
 from specdepth.scene.description import camera_rotation
 from specdepth.sensor.d435 import D435Rig, ir_intrinsics
 from specdepth.sensor.rules import material_tables, mirror_strength
@@ -71,7 +40,7 @@ from specdepth.sensor.warp import warp_depth
 #: Scale of the ambient IR: world, lights and emitters of the colour render are multiplied by it.
 AMBIENT_IR = 0.08
 #: Gaussian blur (colour pixels) of the reprojected ambient: no render noise, no reflections
-#: painted on surfaces as texture (see the module notes).
+#: painted on surfaces as texture (docs/sensor/notes.md).
 AMBIENT_BLUR_PX = 2.0
 #: Rec. 709 luminance weights (linear RGB), the IR reflectance of a material.
 LUMA = np.array([0.2126, 0.7152, 0.0722])
@@ -87,8 +56,7 @@ class DotPattern:
 
     #: Dots per IR pixel of the view (0.06: ~6,100 dots at 424x240, ~1,150 at 160x120).
     density: float = 0.06
-    #: Gaussian sigma of a dot, IR pixels (FWHM 1.9 px). Measured (160x120 matte table, SGBM
-    #: 7x7): sigma 0.5 px gave 0.18 px RMS disparity error, 0.8 px 0.16; sharper dots alias.
+    #: Gaussian sigma of a dot, IR pixels (FWHM 1.9 px): sharper dots alias (docs/sensor/notes.md).
     sigma_px: float = 0.8
     #: Texels per IR pixel (dot centres on a 1/supersample grid).
     supersample: int = 3
@@ -107,8 +75,7 @@ class IRNoise:
     #: Auto-exposure: the mean of the exposed 8-bit pair (or its ``exposure_percentile``) lands
     #: here (:func:`exposure_gain`).
     #: 96 DN = 0.375 of full scale: the D435 (D430 module) default preset's AE set point, 1536,
-    #: read on a 12-bit scale. (The 99th percentile at 220 DN let the nearest dots set the gain
-    #: and left the far table's dots under the texture threshold.)
+    #: read on a 12-bit scale.
     exposure_target_dn: float = 96.0
     #: None: expose on the mean (the D435's AE); a number: on that percentile instead.
     exposure_percentile: float | None = None
@@ -155,7 +122,7 @@ def dot_pattern(ir_k: Intrinsics, pattern: DotPattern = DotPattern()) -> tuple[n
 
 def _projector_image(img: np.ndarray) -> "bpy.types.Image":
     th, tw = img.shape
-    # 8-bit (the pattern needs no more; 4 bytes a texel: 22 MB at 848x480 instead of 90).
+    # 8-bit: the pattern needs no more, at a quarter of a float image's memory.
     image = bpy.data.images.new("ir_dot_pattern", tw, th, alpha=False, float_buffer=False)
     image.colorspace_settings.name = "Non-Color"  # before the pixels: changing it resets them
     rgba = np.empty((th, tw, 4), np.float32)
@@ -242,25 +209,11 @@ def dim_ambient(scene, factor: float, keep=()) -> None:
 
 def _configure_ir_render(scene, samples: int, out_dir: Path) -> None:
     """Cycles settings for the IR views; complete, so that a scene rebuilt without the colour
-    render (e.g. to re-simulate an existing sample) renders the same."""
-    scene.render.engine = "CYCLES"
-    c = scene.cycles
-    c.device = "CPU"
-    c.use_light_tree = True  # render.py: without it Cycles 5.0 was not deterministic
-    c.samples = int(samples)
-    c.use_adaptive_sampling = False
-    c.use_denoising = False  # denoising wipes the dots
-    c.use_animated_seed = False
-    scene.render.threads_mode = "FIXED"
-    scene.render.threads = THREADS
-    scene.render.use_persistent_data = False
-    scene.render.film_transparent = False
-    vl = scene.view_layers[0]
-    vl.use_pass_combined = True
-    vl.use_pass_z = False
-    vl.use_pass_normal = False
-    vl.use_pass_object_index = False
-    passes_to_exr(scene, out_dir, "ir", (("Image", "Image", "RGBA"),))
+    render (e.g. to re-simulate an existing sample) renders the same. No denoising: it wipes
+    the dots."""
+    # The light tree on: without it Cycles 5.0 rendered emissive meshes differently in fresh
+    # processes (docs/scene/notes.md).
+    configure_cycles(scene, samples, out_dir, "ir", (("Image", "Image", "RGBA"),), light_tree=True)
 
 
 def _luminance_rgb(rgb: np.ndarray) -> np.ndarray:
@@ -295,8 +248,8 @@ def _ambient_source(passes: dict, description: dict | None = None) -> tuple[np.n
     Mirror-like surfaces get no reprojected ambient (× 1 − mirror strength of their material,
     :func:`~specdepth.sensor.rules.mirror_strength`): what a mirror shows is the reflected
     scene, whose parallax is the reflected surface's, not the mirror's; pinned to the mirror's
-    own depth it would be texture that matches at the right depth (measured: a mirror box at
-    848x480 came out 96 % valid and correct). The projector's dots it reflects are rendered."""
+    own depth it would be texture that matches at the mirror's depth, and the matcher would
+    find the mirror instead of what it shows. The projector's dots it reflects are rendered."""
     if "rgb" in passes:
         lum, z = _luminance_rgb(passes["rgb"]), np.asarray(passes["z"])
         ids = passes.get("index")
@@ -306,7 +259,7 @@ def _ambient_source(passes: dict, description: dict | None = None) -> tuple[np.n
     else:
         raise ValueError(f"passes need 'rgb' and 'z' (render_passes) or 'color' and 'depth' (a sample), "
                          f"got {sorted(passes)}")
-    depth = np.where(np.isfinite(z) & (z > 0) & (z < BACKGROUND_DEPTH_M), z, 0).astype(np.float32)
+    depth = depth_from_pass(z)
     if ids is not None and description is not None:
         ids = np.clip(np.round(np.nan_to_num(np.asarray(ids, dtype=np.float64))), 0, 255).astype(np.intp)
         if description.get("mode") == "material":
@@ -317,13 +270,8 @@ def _ambient_source(passes: dict, description: dict | None = None) -> tuple[np.n
 
 
 def _luminance(channels: dict) -> np.ndarray:
-    rgb = []
-    for c in "RGB":
-        hits = [k for k in channels if k.endswith(f"Image.{c}")]
-        if not hits:
-            raise RuntimeError(f"IR render: channel Image.{c} missing (channels: {sorted(channels)})")
-        rgb.append(channels[hits[0]].astype(np.float64))
-    return LUMA[0] * rgb[0] + LUMA[1] * rgb[1] + LUMA[2] * rgb[2]
+    r, g, b = (c.astype(np.float64) for c in pass_channels(channels, "Image", "RGB"))
+    return LUMA[0] * r + LUMA[1] * g + LUMA[2] * b
 
 
 def ir_seed(description: dict, seed: int | None = None) -> int:
@@ -385,10 +333,10 @@ def render_ir_pair(handles, description: dict, rig: D435Rig = D435Rig(), samples
             same description gives the same bytes.
         passes: the colour view, either render_passes' dict (``"rgb"`` linear float, ``"z"``
             depth pass) or a sample's (``"color"`` uint8 sRGB, ``"depth"`` metres, 0 = none):
-            the ambient IR is then reprojected from it (recommended, see the module notes);
-            None renders the dimmed lights in Cycles instead (noisier: 21 vs 6 DN RMS).
+            the ambient IR is then reprojected from it (recommended: docs/sensor/notes.md);
+            None renders the dimmed lights in Cycles instead (noisier).
         pattern, ambient, noise, projector_power_w: the projector image, the ambient scale,
-            exposure and sensor noise, the projector's power (module notes).
+            exposure and sensor noise, the projector's power (docs/sensor/notes.md).
 
     Returns:
         (ir_left, ir_right): uint8 (H, W) each, the IR imagers' pixels
@@ -428,13 +376,7 @@ def render_ir_pair(handles, description: dict, rig: D435Rig = D435Rig(), samples
                 make_camera({"intrinsics": ir_k.to_dict(), "position": (pos + shift).tolist(),
                              "look_at": (look + shift).tolist(), "up": cam["up"]})
                 scene.cycles.seed = int((seed * 2 + 1 + i) % (2**31 - 1))
-                for f in work.glob("*.exr"):
-                    f.unlink()
-                bpy.ops.render.render(write_still=False)
-                files = sorted(work.glob("*.exr"))
-                if not files:
-                    raise RuntimeError(f"Blender wrote no IR EXR into {work}")
-                lum = _luminance(read_exr(files[0]))
+                lum = _luminance(render_exr(work, "IR"))
                 if lum.shape != ir_k.shape:
                     raise RuntimeError(f"IR render is {lum.shape}, expected {ir_k.shape}")
                 if reproject:

@@ -1,19 +1,17 @@
-"""Boundary metrics of specdepth.eval.metrics on cases whose answer is known by hand."""
+"""Boundary metrics of specdepth.metrics on cases whose answer is known by hand."""
 
 import numpy as np
 import pytest
 
-from specdepth.eval.metrics import (
+from specdepth.metrics.boundaries import (
     BOUNDARY_THRESHOLDS,
-    PooledNormalMetrics,
     boundary_counts,
     boundary_metrics,
     boundary_ods,
     boundary_ois,
-    normal_angle_errors,
-    normal_metrics,
     tolerance_disc,
 )
+from specdepth.metrics.normals import PooledNormalMetrics, normal_angle_errors, normal_metrics
 
 
 def _line(col, shape=(20, 20)):

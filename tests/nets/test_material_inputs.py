@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from specdepth.material.inputs import crop_preview, crop_square, mask_box, prepare_input
+from specdepth.nets.material_inputs import crop_preview, crop_square, mask_box, prepare_input
 
 
 def _scene(h=60, w=80):

@@ -3,7 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from specdepth.eval.metrics import depth_metrics, mean_over_images, normal_angle_errors, normal_metrics
+from specdepth.metrics.common import mean_over_images
+from specdepth.metrics.depth import depth_metrics
+from specdepth.metrics.normals import normal_angle_errors, normal_metrics
 
 
 def test_depth_metrics_by_hand():
@@ -66,7 +68,7 @@ def test_mean_over_images_averages_per_image():
 
 
 def test_removal_counts_and_result():
-    from specdepth.eval.metrics import removal_counts, removal_result
+    from specdepth.metrics.removal import removal_counts, removal_result
 
     truth = np.full((2, 4), 0.5)
     truth[1, 3] = 0.0  # no truth: never counted

@@ -3,7 +3,7 @@ import pytest
 
 from specdepth.camera import Intrinsics
 from specdepth.geometry.normals import normals_from_depth
-from specdepth.synthetic import make_solver_case, make_tabletop_scene
+from specdepth.scene.analytic import make_solver_case, make_tabletop_scene
 
 ARRAYS = ("color", "depth", "normals", "boundary", "object_mask", "specular_mask", "raw_depth", "hole_mask", "wrong_mask")
 
@@ -83,9 +83,10 @@ def test_raw_depth_failures(scenes):
         assert s.highlight_mask.any() and not has[s.highlight_mask].any()
         assert (s.highlight_mask <= s.specular_mask).all()
         assert not has[s.boundary > 0].all()
-        # the mirrored patch: on a shiny object, behind the truth by far more than the noise
+        # the mirrored patch: on a mirror (a shiny box), behind the truth by far more than the noise
         patch = s.reflection_mask
-        assert patch.sum() > 50 and (patch <= s.specular_mask).all()
+        mirrors = [i for i, o in enumerate(s.objects, start=1) if o["material"]["finish"] == "mirror"]
+        assert patch.sum() > 50 and (patch <= np.isin(s.object_mask, mirrors)).all()
         err = (s.raw_depth - s.depth)[patch]
         assert np.median(err) > 0.01 and (s.wrong_mask & patch).sum() > 0.5 * patch.sum()
         # away from all that, the raw depth is right to a few mm (noise + 1 mm steps)
@@ -114,10 +115,10 @@ def test_solver_cases(kind):
 def test_noise_has_the_d435_sigma(scenes):
     from scipy.ndimage import binary_dilation
 
-    from specdepth.synthetic import depth_noise_sigma
+    from specdepth.sensor.d435 import D435Rig
 
     for s in scenes:
         far = ~binary_dilation(s.object_mask > 0, iterations=10) & (s.raw_depth > 0)
-        z = (s.raw_depth - s.depth)[far] / depth_noise_sigma(s.depth[far], s.intrinsics.fx)
+        z = (s.raw_depth - s.depth)[far] / D435Rig().depth_sigma_m(s.depth[far], s.intrinsics)
         robust_std = 1.4826 * np.median(np.abs(z - np.median(z)))
         assert 0.85 < robust_std < 1.2

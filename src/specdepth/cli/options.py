@@ -1,0 +1,87 @@
+"""What every command's options share: the deprecated spellings, the one resolution parser, the
+check that an optional extra is installed. Argparse-level only: nothing here imports numpy."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import re
+import sys
+
+from specdepth.errors import InputError
+
+#: The modules each optional extra of pyproject.toml brings, and what to call them.
+EXTRAS = {"render": ("bpy",), "train": ("torch", "segmentation_models_pytorch"), "realsense": ("pyrealsense2",),
+          "distributed": ("ray",)}
+_NAMES = {"bpy": "Blender's Python module bpy", "torch": "PyTorch", "segmentation_models_pytorch":
+          "segmentation-models-pytorch", "ray": "Ray"}
+
+
+def warn_deprecated(old: str, new: str) -> None:
+    print(f"specdepth: warning: {old} is deprecated and goes in the next release; use {new}", file=sys.stderr)
+
+
+def deprecated(parser: argparse.ArgumentParser, action: argparse.Action, *old: str) -> None:
+    """Accept the option strings ``old`` as hidden spellings of ``action`` (what ``add_argument``
+    returned): left out of --help, they do what it does after a one-line warning on stderr."""
+    base = type(action)
+    new = "/".join(action.option_strings)
+
+    class Deprecated(base):  # type: ignore[valid-type, misc]
+        def __call__(self, parser, namespace, values, option_string=None):
+            warn_deprecated(option_string, new)
+            super().__call__(parser, namespace, values, option_string)
+
+    # flags (store_true and the like: nargs 0) take none of these keywords
+    same = {} if action.nargs == 0 else {k: getattr(action, k) for k in ("nargs", "const", "type", "choices", "metavar")}
+    parser.add_argument(*old, dest=action.dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+                        action=Deprecated, **same)
+
+
+def deprecated_positional(parser: argparse.ArgumentParser, action: argparse.Action, metavar: str) -> None:
+    """Accept a positional argument as the hidden old spelling of the option ``action``."""
+    new = f"{'/'.join(action.option_strings)} {metavar}"
+
+    class Positional(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            warn_deprecated(f"the positional {metavar}", new)
+            setattr(namespace, action.dest, action.type(values) if action.type else values)
+
+    # no type here: argparse would apply it to the SUPPRESS default and call the action when absent
+    parser.add_argument(f"old_{action.dest}", nargs="?", default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+                        action=Positional)
+
+
+def required(args: argparse.Namespace, dest: str, option: str) -> None:
+    """The check argparse's ``required=True`` does, for an option that has an old spelling too."""
+    if getattr(args, dest, None) is None:
+        raise InputError(f"{option} is required")
+
+
+def resolution(text: str, option: str = "--resolution") -> tuple[int, int]:
+    """(width, height) in pixels from ``"WxH"`` or ``"S"`` (square): ``"424x240"`` -> (424, 240)."""
+    m = re.fullmatch(r"\s*(\d+)\s*(?:[xX]\s*(\d+)\s*)?", text)
+    if not m or int(m[1]) <= 0 or (m[2] is not None and int(m[2]) <= 0):
+        raise InputError(f"{option} {text!r}: give WxH or S (square) in pixels, e.g. 424x240 or 256")
+    return int(m[1]), int(m[2] if m[2] is not None else m[1])
+
+
+def at_least(value: int | None, minimum: int, option: str) -> None:
+    if value is not None and value < minimum:
+        raise InputError(f"{option} must be at least {minimum}, got {value}")
+
+
+def _absent(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is None
+    except (ImportError, ValueError):  # a parent package missing, or a module set to None
+        return True
+
+
+def require_extra(extra: str, what: str, instead: str = "") -> None:
+    """InputError naming the extra to install when one of its modules is missing; ``instead``:
+    what else the user can do (e.g. "pass --no-preview")."""
+    missing = [_NAMES.get(m, m) for m in EXTRAS[extra] if _absent(m)]
+    if missing:
+        raise InputError(f"{what} needs {' and '.join(missing)}, which {'are' if len(missing) > 1 else 'is'} not "
+                         f"installed: pip install 'specdepth[{extra}]'" + (f" (or {instead})" if instead else ""))
