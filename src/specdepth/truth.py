@@ -17,6 +17,9 @@ BOUNDARY_REL_JUMP = 0.02
 
 #: Raw depth farther than this from the truth counts as wrong (DESIGN.md: "wrong by > 10 mm").
 WRONG_DEPTH_M = 0.010
+#: ... and, for the raw-depth reliability labels (:mod:`specdepth.metrics.reliability`), also
+#: farther than this fraction of the true depth (2 %: 10 mm at 0.5 m, 20 mm at 1 m).
+WRONG_DEPTH_REL = 0.02
 
 
 def as_depth(depth: np.ndarray, name: str = "depth") -> np.ndarray:

@@ -1,9 +1,13 @@
 """``specdepth eval-nets``: score trained normal/boundary networks on a generated dataset and,
 optionally, on ClearGrasp's real D435 frames (ground-truth normals).
 
-Normals: mean, median, % below 11.25/22.5/30 degrees, pooled over pixels and averaged per image.
-Boundaries: precision/recall/F1 at 2 px tolerance (threshold 0.5), ODS and OIS F. Definitions:
-:mod:`specdepth.metrics`. ``.onnx`` weights run with ONNX Runtime (no PyTorch needed).
+Normals: mean, median, % below 11.25/22.5/30 degrees, pooled over pixels and averaged per image,
+on all pixels, the table, the objects and each material class (samples with mask.png), and on
+ClearGrasp's frames over all pixels and the glass. Boundaries: precision/recall/F1 at 2 px
+tolerance (threshold 0.5), ODS and OIS F. Raw-depth reliability (samples with raw_depth.png,
+ClearGrasp's raw and true depth): the share of pixels whose raw depth is missing or wrong and the
+"raw depth is missing" baseline's P/R/F1/AUC. Definitions: :mod:`specdepth.metrics`. ``.onnx``
+weights run with ONNX Runtime (no PyTorch needed).
 
 ``--task material``: the material network on datasets of ``specdepth generate --mode material``
 (``--data`` and each ``--extra-data``, e.g. held-out seeds and held-out shapes): MSE over the
@@ -23,8 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval-nets", help="metrics of trained normal/boundary networks on a dataset (and ClearGrasp real frames)",
         description="Run the networks on every sample of --data at its stored size and report normal angle errors "
-                    "(pooled and per image) and boundary P/R/F1 at 2 px and ODS F; with --cleargrasp also normal "
-                    "errors on ClearGrasp's real D435 frames (all pixels and inside the object masks).")
+                    "(pooled and per image; all pixels, table, objects, each material class), boundary P/R/F1 at 2 px "
+                    "and ODS F, and where samples have raw_depth.png the share of raw depth that is missing or wrong; "
+                    "with --cleargrasp the same on ClearGrasp's real D435 frames (all pixels and the glass).")
     p.add_argument("--task", choices=("maps", "material"), default="maps",
                    help="maps: normal/boundary networks (default); material: the material network (MSE and MAE per "
                         "parameter on --data and every --extra-data)")
@@ -109,7 +114,6 @@ def run(args: argparse.Namespace) -> int:
             metrics = evaluate_folders(predictor.predict, folders, outputs,
                                        progress=lambda i: progress.update(bar, completed=i))
         report["data"] = {"path": str(args.data), "samples": len(folders), **metrics.result(per_image=args.per_image)}
-        _print_dataset(console, report["data"])
         if args.examples is not None:
             _write_examples(args.examples, predictor, folders, task, args.examples_count)
             console.print(f"examples: [bold]{args.examples}[/bold]")
@@ -119,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         from specdepth.nets.evaluate import evaluate_cleargrasp
 
         report["cleargrasp"] = evaluate_cleargrasp(predictor.predict, args.cleargrasp, size)
-        _print_cleargrasp(console, report["cleargrasp"])
+    _print_report(console, report)
     if args.output is not None:
         write_json(args.output, report)
         console.print(f"results: [bold]{args.output}[/bold]")
@@ -148,27 +152,85 @@ def _write_examples(path: Path, predictor, folders: list[Path], task: str, count
     network_examples_figure(path, rows, title=f"{folders[0].parent.name}: example predictions")
 
 
-def _normal_row(table, label: str, m: dict) -> None:
-    table.add_row(label, *(f"{m[k]:.2f}" for k in ("mean", "median", "pct_11_25", "pct_22_5", "pct_30")))
+def _print_report(console, report: dict) -> None:
+    """The tables of an eval-nets report: normals and reliability with one row per region
+    (dataset and ClearGrasp side by side), then the boundaries."""
+    data, cg = report.get("data", {}), report.get("cleargrasp")
+    _print_normals(console, data, cg)
+    if "boundaries" in data:
+        _print_boundaries(console, data)
+    _print_reliability(console, data, cg)
 
 
-def _normal_table(title: str):
-    from rich.table import Table
-
-    table = Table(title=title)
-    for col in ("", "mean °", "median °", "< 11.25° %", "< 22.5° %", "< 30° %"):
-        table.add_column(col, justify="right")
-    return table
-
-
-def _print_dataset(console, data: dict) -> None:
-    from rich.table import Table
-
+def _normal_rows(data: dict, cg: dict | None) -> list[tuple[str, dict]]:
+    """(label, {"pooled", "per_image_mean"}) of each region, in table order."""
+    rows = []
     if "normals" in data:
-        table = _normal_table(f"normals, {data['samples']} samples")
-        _normal_row(table, "pooled over pixels", data["normals"]["pooled"])
-        _normal_row(table, "mean over images", data["normals"]["per_image_mean"])
+        rows.append(("all pixels", data["normals"]))
+        rows += [(key, m) for key, m in data.get("normal_regions", {}).items()]
+    if cg is not None:
+        rows.append(("ClearGrasp all", cg["all_pixels"]))
+        if "inside_mask" in cg:
+            rows.append(("ClearGrasp glass", cg["inside_mask"]))
+    return rows
+
+
+def _print_normals(console, data: dict, cg: dict | None) -> None:
+    from rich.table import Table
+
+    rows = _normal_rows(data, cg)
+    if not rows:
+        return
+    where = [f"{data['samples']} samples" if "normals" in data else "",
+             f"ClearGrasp {cg['frames']} real frames at {cg['size']}" if cg is not None else ""]
+    for key, how in (("pooled", "pooled over pixels"), ("per_image_mean", "mean over images")):
+        table = Table(title=f"normals, {how} ({', '.join(w for w in where if w)})")
+        for col in ("pixels", "images", "mean °", "median °", "<11.25° %", "<22.5° %", "<30° %"):
+            table.add_column(col, justify="right")
+        for label, m in rows:
+            table.add_row(label, str(m["per_image_mean"]["images"]),
+                          *(f"{m[key][k]:.1f}" for k in ("mean", "median", "pct_11_25", "pct_22_5", "pct_30")))
         console.print(table)
+
+
+def _print_reliability(console, data: dict, cg: dict | None) -> None:
+    from rich.table import Table
+
+    from specdepth.truth import WRONG_DEPTH_M, WRONG_DEPTH_REL
+
+    rows = [(f"{label}{key}", reg) for label, r in (("", data.get("raw_depth_reliability")),
+                                                    ("ClearGrasp ", (cg or {}).get("raw_depth_reliability"))) if r
+            for key, reg in r["regions"].items()]
+    if not rows:
+        return
+    table = Table(title=f"raw depth vs truth, over pixels with true depth (wrong: > {1000 * WRONG_DEPTH_M:g} mm "
+                        f"and > {100 * WRONG_DEPTH_REL:g} %)")
+    for col in ("pixels", "images", "with truth", "missing %", "wrong %", "unreliable %"):
+        table.add_column(col, justify="right")
+    for label, reg in rows:
+        lab = reg["labels"]
+        table.add_row(label, str(lab["images"]), str(lab["count"]),
+                      *(f"{100 * lab[k]:.1f}" for k in ("missing_fraction", "wrong_fraction", "unreliable_fraction")))
+    console.print(table)
+    predicted = any("predicted" in reg for _, reg in rows)
+    table = Table(title="predicting 'unreliable' (missing or wrong): from raw = 0 (baseline)"
+                        + (" | from the network" if predicted else ""))
+    for col in ("pixels", "P", "R", "F1", "AUC") + (("| P", "R", "F1", "AUC") if predicted else ()):
+        table.add_column(col, justify="right")
+    for label, reg in rows:
+        cells = [f"{reg['baseline_raw_missing'][k]:.3f}" for k in ("precision", "recall", "f1", "auc")]
+        if predicted:
+            net = reg.get("predicted")
+            cells += [f"{net[k]:.3f}" for k in ("precision", "recall", "f1", "auc")] if net else ["—"] * 4
+        table.add_row(label, *cells)
+    console.print(table)
+    if not predicted:
+        console.print("reliability: the network has no reliability output (label statistics and the baseline only)")
+
+
+def _print_boundaries(console, data: dict) -> None:
+    from rich.table import Table
+
     if "boundaries" in data:
         b = data["boundaries"]
         table = Table(title=f"boundaries, {data['samples']} samples, {b['tolerance_px']:g} px tolerance")
@@ -180,14 +242,6 @@ def _print_dataset(console, data: dict) -> None:
                       f"{b['ods_f']:.3f}")
         table.add_row("OIS", "", "", f"{b['ois_f']:.3f}")
         console.print(table)
-
-
-def _print_cleargrasp(console, cg: dict) -> None:
-    table = _normal_table(f"ClearGrasp real D435, {cg['frames']} frames at {cg['size']}")
-    _normal_row(table, "all pixels, pooled", cg["all_pixels"]["pooled"])
-    if "inside_mask" in cg:
-        _normal_row(table, "objects, pooled", cg["inside_mask"]["pooled"])
-    console.print(table)
 
 
 def run_material(args: argparse.Namespace) -> int:

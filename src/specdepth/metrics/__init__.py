@@ -9,5 +9,6 @@ boundary and wrong-depth rules), so every stage scores the same way. One job per
 - ``removal``: how much of what a cleanup step removed was wrong depth;
 - ``raw_depth``: a depth sensor's raw output against the truth (coverage, holes at edges, errors);
 - ``material``: MSE and MAE of predicted material parameters;
+- ``reliability``: where raw depth is missing or wrong, and P/R/F1/AUC of a map predicting it;
 - ``common``: the region masks and the per-image average every module shares.
 """
