@@ -45,6 +45,10 @@ def _add_common(p: argparse.ArgumentParser, epochs: str, lr: str, name: str) -> 
     count = p.add_argument("--count", type=int, default=None, metavar="N", help="use only the first N training samples")
     deprecated(p, count, "--max-samples")
     p.add_argument("--name", default=None, help=f"weights file name (default {name})")
+    p.add_argument("--pretrained", action="store_true",
+                   help="start the encoder from ImageNet weights: encoders timm-/tu-tf_efficientnet_lite0..2 (timm's "
+                        "tf_efficientnet_lite0..2 for material), weights from the [train] extra "
+                        "(default: from scratch)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or per-epoch lines")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="RUN_DIR", help="run folder")
 
@@ -157,7 +161,7 @@ def run_maps(args: argparse.Namespace) -> int:
     given = {k: v for k, v in (("epochs", args.epochs), ("lr", args.lr)) if v is not None}
     config = TrainConfig(
         task=args.task, data=str(args.data) if args.data else "", output=str(args.output),
-        val=str(args.val) if args.val else None, arch=args.arch, encoder=args.encoder,
+        val=str(args.val) if args.val else None, arch=args.arch, encoder=args.encoder, pretrained=args.pretrained,
         joint_decoder=getattr(args, "joint_decoder", TrainConfig.joint_decoder),
         resolution=resolution(args.resolution), batch=args.batch, workers=args.workers, seed=args.seed, bf16=args.bf16,
         channels_last=args.bf16, threads=args.threads, device=args.device, normalization=args.normalization,
@@ -184,7 +188,8 @@ def run_material(args: argparse.Namespace) -> int:
     config = MaterialTrainConfig(
         data=str(args.data) if args.data else "", output=str(args.output), val=str(args.val) if args.val else None,
         batch=args.batch, seed=args.seed, bf16=args.bf16, threads=args.threads, max_samples=args.count,
-        name=args.name, progress=not args.no_progress, **{k: v for k, v in given.items() if v is not None})
+        pretrained=args.pretrained, name=args.name, progress=not args.no_progress,
+        **{k: v for k, v in given.items() if v is not None})
     _report(train_material(config, resume=args.resume))
     return 0
 

@@ -93,6 +93,7 @@ class TrainConfig(RunConfig):
     val: str | None = None
     arch: str = "unet"
     encoder: str = "resnet18"
+    pretrained: bool = False  # encoder from ImageNet weights (specdepth.nets.pretrained)
     joint_decoder: str = "shared"
     decoder_channels: list[int] | int | None = None  # None: smp's defaults
     resolution: tuple[int, int] = (256, 256)  # training (width, height), multiples of the stride
@@ -163,6 +164,13 @@ class TrainConfig(RunConfig):
             problems.append(f"normal loss must be cosine or angle, got {self.normal_loss!r}")
         if self.max_samples is not None and self.max_samples < 1:
             problems.append(f"max samples must be >= 1, got {self.max_samples}")
+        if self.pretrained:
+            from specdepth.nets.pretrained import require_pretrained
+
+            try:
+                require_pretrained(self.encoder)
+            except InputError as err:
+                problems.append(str(err))
         if problems:
             raise InputError("; ".join(problems))
 

@@ -66,13 +66,23 @@ class MaterialNet(nn.Module):
 
 
 def build_material_model(encoder: str = DEFAULT_MATERIAL_ENCODER, in_channels: int = 6, n_outputs: int = 5,
-                         seed: int | None = None) -> MaterialNet:
-    """The material network; ``seed`` seeds torch before building (reproducible initial weights).
+                         seed: int | None = None, pretrained: bool = False) -> MaterialNet:
+    """The material network; ``seed`` seeds torch before building (reproducible initial weights);
+    ``pretrained`` starts a ``tf_efficientnet_lite0..2`` encoder from ImageNet weights
+    (:mod:`specdepth.nets.pretrained`; 6 input channels: the RGB kernel repeated, halved).
 
-    Raises ValueError for channels other than 3/6, outputs other than 4/5 or an unknown encoder."""
+    Raises ValueError for channels other than 3/6, outputs other than 4/5 or an unknown encoder;
+    InputError for ``pretrained`` without ImageNet weights installed for ``encoder``."""
+    if pretrained:
+        from specdepth.nets.pretrained import load_imagenet_weights, require_pretrained
+
+        require_pretrained(encoder)
     if seed is not None:
         torch.manual_seed(seed)
-    return MaterialNet(encoder, in_channels, n_outputs)
+    model = MaterialNet(encoder, in_channels, n_outputs)
+    if pretrained:
+        load_imagenet_weights(model.net, encoder)
+    return model
 
 
 def material_from_spec(spec: dict) -> MaterialNet:

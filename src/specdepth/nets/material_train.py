@@ -59,6 +59,7 @@ class MaterialTrainConfig(RunConfig):
     output: str = ""
     val: str | None = None
     encoder: str = DEFAULT_MATERIAL_ENCODER
+    pretrained: bool = False  # encoder from ImageNet weights (specdepth.nets.pretrained)
     inputs: int = 6  # 3: masked image; 6: masked + full crop
     outputs: int = 5  # 5: metallic, roughness, R, G, B; 4: roughness, R, G, B
     size: int = DEFAULT_SIZE  # square input side, pixels
@@ -106,6 +107,13 @@ class MaterialTrainConfig(RunConfig):
             from specdepth.nets.material import MATERIAL_ENCODERS
 
             problems.append(f"unknown timm encoder {self.encoder!r}; e.g. {', '.join(MATERIAL_ENCODERS)}")
+        elif self.pretrained:
+            from specdepth.nets.pretrained import require_pretrained
+
+            try:
+                require_pretrained(self.encoder)
+            except InputError as err:
+                problems.append(str(err))
         if problems:
             raise InputError("; ".join(problems))
 
@@ -190,7 +198,8 @@ def _train(config: MaterialTrainConfig, resume: bool) -> dict:
     if config.threads:
         torch.set_num_threads(config.threads)
     names = MATERIAL_OUTPUTS[config.outputs]
-    model = build_material_model(config.encoder, config.inputs, config.outputs, seed=config.seed)
+    model = build_material_model(config.encoder, config.inputs, config.outputs, seed=config.seed,
+                                 pretrained=config.pretrained and not resume)
     if config.bf16:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)

@@ -112,21 +112,25 @@ def is_known_encoder(name: str) -> bool:
 
 
 def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_decoder: str = "shared",
-                decoder_channels: Sequence[int] | int | None = None, seed: int | None = None) -> SpecNet:
+                decoder_channels: Sequence[int] | int | None = None, seed: int | None = None,
+                pretrained: bool = False) -> SpecNet:
     """The network for ``task`` ("normals" | "boundaries" | "joint").
 
     Args:
         arch: "unet" (stride 32) or "deeplabv3" (output stride 8; needs batch >= 2 in training,
             its ASPP pooling runs BatchNorm on 1x1 maps).
         encoder: an smp encoder name, e.g. one of :data:`ENCODERS`. Weights are random
-            (``encoder_weights=None``); load trained ones with :func:`load_weights`.
+            (``encoder_weights=None``) unless ``pretrained``; load trained ones with :func:`load_weights`.
         joint_decoder: for "joint": "shared" (one decoder, two heads) or "separate".
         decoder_channels: U-Net: the five decoder widths (default (256, 128, 64, 32, 16));
             DeepLabV3: the ASPP width (default 256). Small values make tiny test models.
         seed: seed torch's generator before building, for reproducible initial weights.
+        pretrained: start the encoder from ImageNet weights (:mod:`specdepth.nets.pretrained`:
+            the ``timm-``/``tu-tf_efficientnet_lite0..2`` encoders, wheels in the ``[train]`` extra).
 
     Raises:
         ValueError: an unknown task, arch, joint_decoder or encoder name.
+        InputError: ``pretrained`` for an encoder without ImageNet weights installed.
     """
     if task not in TASKS:
         raise ValueError(f"task must be one of {', '.join(TASKS)}, got {task!r}")
@@ -139,7 +143,14 @@ def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_
                          "(or any name in segmentation_models_pytorch.encoders.get_encoder_names(), or tu-<timm model>)")
     if seed is not None:
         torch.manual_seed(seed)
-    return SpecNet(task, arch, encoder, joint_decoder, decoder_channels)
+    if pretrained:
+        from specdepth.nets.pretrained import load_imagenet_weights, require_pretrained
+
+        require_pretrained(encoder)
+    model = SpecNet(task, arch, encoder, joint_decoder, decoder_channels)
+    if pretrained:
+        load_imagenet_weights(model.encoder, encoder)
+    return model
 
 
 def model_spec(model: SpecNet) -> dict:

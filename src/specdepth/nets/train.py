@@ -226,7 +226,7 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
 
     model = build_model(config.task, config.arch, config.encoder, config.joint_decoder,
                         tuple(config.decoder_channels) if isinstance(config.decoder_channels, list) else config.decoder_channels,
-                        seed=config.seed).to(device)
+                        seed=config.seed, pretrained=config.pretrained and not resume).to(device)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
