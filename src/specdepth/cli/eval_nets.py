@@ -73,7 +73,7 @@ def _predictor(args):
         if "boundary" in predictor.outputs and boundary is None:
             boundary = predictor
     if normals is boundary:
-        return normals, normals.outputs
+        return normals, tuple(o for o in normals.outputs if o in ("normals", "boundary"))
     combined = CombinedPredictor(normals, boundary)
     return combined, combined.outputs
 
@@ -106,13 +106,14 @@ def run(args: argparse.Namespace) -> int:
         from specdepth.nets.samples import find_samples
 
         task = "joint" if set(outputs) == {"normals", "boundary"} else ("normals" if "normals" in outputs else "boundaries")
-        folders = find_samples(args.data, task, args.count)
+        folders = find_samples(args.data, task, args.count, inputs=predictor.layout)
         from rich.progress import Progress
 
         with Progress(console=console, transient=True) as progress:
             bar = progress.add_task(f"evaluating {len(folders)} samples", total=len(folders))
-            metrics = evaluate_folders(predictor.predict, folders, outputs,
-                                       progress=lambda i: progress.update(bar, completed=i))
+            metrics = evaluate_folders(predictor.predict_all, folders, outputs,
+                                       progress=lambda i: progress.update(bar, completed=i),
+                                       depth_input=predictor.layout == "rgbd")
         report["data"] = {"path": str(args.data), "samples": len(folders), **metrics.result(per_image=args.per_image)}
         if args.examples is not None:
             _write_examples(args.examples, predictor, folders, task, args.examples_count)
@@ -122,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("--cleargrasp scores normals; give a normals or joint network")
         from specdepth.nets.evaluate import evaluate_cleargrasp
 
-        report["cleargrasp"] = evaluate_cleargrasp(predictor.predict, args.cleargrasp, size)
+        report["cleargrasp"] = evaluate_cleargrasp(predictor.predict_all, args.cleargrasp, size,
+                                                   depth_input=predictor.layout == "rgbd")
     _print_report(console, report)
     if args.output is not None:
         write_json(args.output, report)
@@ -145,8 +147,8 @@ def _write_examples(path: Path, predictor, folders: list[Path], task: str, count
     picks = sorted({int(i) for i in np.linspace(0, len(folders) - 1, min(count, len(folders)))})
     rows = []
     for i in picks:
-        item = read_item(folders[i], task)
-        normals, boundary = predictor.predict(item["color"])
+        item = read_item(folders[i], task, ("raw_depth",) if predictor.layout == "rgbd" else ())
+        normals, boundary = predictor.predict(item["color"], item.get("raw_depth"))
         rows.append(ExampleRow(folders[i].name, item["color"], item.get("normals"), normals, item.get("boundary"),
                                boundary))
     network_examples_figure(path, rows, title=f"{folders[0].parent.name}: example predictions")

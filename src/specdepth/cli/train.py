@@ -83,9 +83,29 @@ def _add_maps(tasks: argparse._SubParsersAction, task: str) -> None:
     p.add_argument("--device", default=TrainConfig.device, help="auto (CUDA when present), cpu, cuda (default auto)")
     p.add_argument("--normalization", choices=("dataset", "imagenet"), default=TrainConfig.normalization,
                    help="input normalisation: the training set's own mean/std (default) or ImageNet's")
+    heads = ("confidence", "reliability", "transparent") if task != "boundaries" else ("reliability", "transparent")
+    p.add_argument("--heads", type=_heads(heads), default=[], metavar="H,H",
+                   help=f"extra heads on the same encoder, comma-separated: {', '.join(heads)} "
+                        + ("(confidence: the normals' κ, trained by --normal-loss aleatoric; " if task != "boundaries" else "(")
+                        + "reliability: P(raw depth missing or wrong), needs raw_depth.png; transparent: P(transparent "
+                          "object), from material_class.png) (default: none)")
+    p.add_argument("--input-layout", choices=("rgb", "rgbd"), default=TrainConfig.input_layout,
+                   help="network input: rgb, or rgbd = colour + raw D435 depth and its validity (needs raw_depth.png) "
+                        "(default %(default)s)")
     if task != "boundaries":
-        p.add_argument("--normal-loss", choices=("cosine", "angle"), default=TrainConfig.normal_loss,
-                       help="1 - cos (default) or the angle")
+        p.add_argument("--normal-loss", choices=("cosine", "angle", "aleatoric"), default=None,
+                       help="1 - cos (default), the angle, or aleatoric: the angular NLL of Bae et al. 2021 with the "
+                            "confidence head (default with --heads confidence)")
+        p.add_argument("--object-share", type=float, default=TrainConfig.object_share, metavar="F",
+                       help="share of the normal loss on object pixels (instance mask > 0; needs mask.png), e.g. 0.5 "
+                            "= objects weigh as much as the rest; 0 = plain mean over pixels (default %(default)g). "
+                            "With --val and F > 0 the best epoch is the one of the lowest object-pixel mean angle")
+    p.add_argument("--object-crop-p", type=float, default=TrainConfig.object_crop_p, metavar="P",
+                   help="probability of a training crop around an object (needs mask.png) instead of the whole "
+                        "frame (default %(default)g)")
+    p.add_argument("--select", choices=("auto", "loss", "object_normal_mean"), default=TrainConfig.select,
+                   help="best epoch by: the validation loss, or the validation mean angle on object pixels; auto = "
+                        "object_normal_mean when --object-share > 0 and --val, else loss (default %(default)s)")
     if task != "normals":
         p.add_argument("--boundary-weight", type=float, default=TrainConfig.boundary_weight,
                        help="BCE weight of boundary pixels (default %(default)g)")
@@ -165,7 +185,9 @@ def run_maps(args: argparse.Namespace) -> int:
         joint_decoder=getattr(args, "joint_decoder", TrainConfig.joint_decoder),
         resolution=resolution(args.resolution), batch=args.batch, workers=args.workers, seed=args.seed, bf16=args.bf16,
         channels_last=args.bf16, threads=args.threads, device=args.device, normalization=args.normalization,
-        normal_loss=getattr(args, "normal_loss", TrainConfig.normal_loss),
+        normal_loss=_normal_loss(args), heads=list(args.heads), input_layout=args.input_layout,
+        object_share=getattr(args, "object_share", TrainConfig.object_share), object_crop_p=args.object_crop_p,
+        select=args.select,
         boundary_weight=getattr(args, "boundary_weight", TrainConfig.boundary_weight),
         stage2_data=str(args.stage2_data) if args.stage2_data else None, stage2_epochs=args.stage2_epochs,
         stage2_lr=args.stage2_lr, max_samples=args.count, name=args.name, progress=not args.no_progress, **given)
@@ -192,6 +214,27 @@ def run_material(args: argparse.Namespace) -> int:
         **{k: v for k, v in given.items() if v is not None})
     _report(train_material(config, resume=args.resume))
     return 0
+
+
+def _heads(allowed: tuple[str, ...]):
+    """argparse type: a comma-separated subset of ``allowed`` -> list."""
+    def parse(text: str) -> list[str]:
+        names = [t.strip() for t in text.split(",") if t.strip()]
+        unknown = [n for n in names if n not in allowed]
+        if unknown:
+            raise argparse.ArgumentTypeError(f"unknown heads {', '.join(unknown)}; choose from {', '.join(allowed)}")
+        return list(dict.fromkeys(names))
+    return parse
+
+
+def _normal_loss(args: argparse.Namespace) -> str:
+    """--normal-loss, defaulting to aleatoric with the confidence head and cosine without."""
+    from specdepth.nets.config import TrainConfig
+
+    chosen = getattr(args, "normal_loss", None)
+    if chosen is not None:
+        return chosen
+    return "aleatoric" if "confidence" in args.heads else TrainConfig.normal_loss
 
 
 def _check_encoder(name: str) -> None:

@@ -2,9 +2,11 @@
 ``<name>.json`` beside them (strict JSON). Shipped weights live in ``specdepth/nets/weights/``::
 
     {"format": "specdepth.nets.card/1", "name": "normals-unet-resnet18",
-     "model": {"task", "arch", "encoder", "joint_decoder", "decoder_channels", "stride", "outputs"},
+     "model": {"task", "arch", "encoder", "joint_decoder", "decoder_channels", "stride", "outputs",
+               "heads": [extra heads], "in_channels": 3 | 5 (both absent: none, 3)},
      "input": {"color": "RGB uint8 / 255, then (x - mean) / std", "mean": [3], "std": [3],
-               "normalization": "dataset" | "imagenet", "training_resolution": [W, H]},
+               "normalization": "dataset" | "imagenet", "training_resolution": [W, H],
+               "layout": "rgb" | "rgbd" (absent: rgb), "depth": "..." (rgbd)},
      "outputs": {"normals": "...", "boundary": "..."}, "settings": {the resolved TrainConfig},
      "training": {"data": {path, samples, generator_version, settings}, "val", "stage2", "epochs",
                   "epoch_selected", "seconds", "device"}, "metrics": {validation, selected epoch},
@@ -28,6 +30,9 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 OUTPUT_DOCS = {
     "normals": "float32 (H, W, 3) unit vectors, OpenCV camera frame (x right, y down, z forward), towards the camera",
     "boundary": "float32 (H, W) probability of a depth boundary, 1 = boundary",
+    "confidence": "float32 (H, W) kappa >= 0, the normal's angular concentration (Bae et al. 2021; larger = surer)",
+    "reliability": "float32 (H, W) probability that the raw depth is missing or wrong (> 10 mm and > 2 %)",
+    "transparent": "float32 (H, W) probability of a transparent object",
     # the material network (specdepth.nets.material): one value per image, in [0, 1]
     "metallic": "metallic in [0, 1]",
     "roughness": "roughness in [0, 1]",
@@ -35,6 +40,22 @@ OUTPUT_DOCS = {
     "g": "base colour green, linear RGB in [0, 1]",
     "b": "base colour blue, linear RGB in [0, 1]",
 }
+
+
+def card_layout(card: dict) -> str:
+    """The input layout of the network of ``card``: "rgbd" (5 input channels: colour, raw depth,
+    its validity) or "rgb" (3; also every card that records no layout, those of before)."""
+    model = card.get("model") or {}
+    layout = (card.get("input") or {}).get("layout")
+    if layout is None:
+        layout = "rgbd" if int(model.get("in_channels", 3)) == 5 else "rgb"
+    return layout
+
+
+def card_heads(card: dict) -> tuple[str, ...]:
+    """The extra heads of the network of ``card`` (confidence, reliability, transparent); () for
+    cards that record none."""
+    return tuple((card.get("model") or {}).get("heads", ()))
 
 
 def sha256_file(path: str | Path) -> str:

@@ -15,6 +15,9 @@ from pathlib import Path
 from specdepth.errors import InputError
 from specdepth.nets import ARCHS, TASKS
 
+#: How the best epoch is chosen: "loss" (validation loss, else training loss) or
+#: "object_normal_mean" (validation normals' mean angle over object pixels; needs --val).
+SELECTIONS = ("auto", "loss", "object_normal_mean")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 NORMALIZATIONS = ("dataset", "imagenet")
@@ -108,9 +111,19 @@ class TrainConfig(RunConfig):
     channels_last: bool = False
     threads: int | None = None  # torch intra-op threads on CPU (None: torch's default)
     device: str = "auto"  # auto: cuda:<LOCAL_RANK> when available, else cpu
-    normal_loss: str = "cosine"
+    normal_loss: str = "cosine"  # cosine | angle | aleatoric (needs the confidence head)
     boundary_weight: float = 10.0
     boundary_loss_weight: float = 1.0  # joint: loss = normal + this x boundary
+    heads: list[str] = field(default_factory=list)  # extra heads: confidence, reliability, transparent
+    input_layout: str = "rgb"  # rgb (3 channels) | rgbd (+ raw depth / DEPTH_SCALE_M and its validity)
+    object_share: float = 0.0  # share of the normal loss on object pixels (0: plain mean over pixels)
+    object_crop_p: float = 0.0  # probability of a crop around an object per training item
+    object_crop_scale: tuple[float, float] = (1.5, 3.0)  # that crop: the object's box times a factor in this range
+    reliability_loss_weight: float = 1.0
+    transparent_loss_weight: float = 1.0
+    # best epoch by: auto (resolved at the start: object_normal_mean when object_share > 0 and
+    # --val is given, else loss), loss, object_normal_mean
+    select: str = "auto"
     normalization: str = "dataset"
     mean: list[float] | None = None  # resolved: input normalisation actually used
     std: list[float] | None = None
@@ -133,6 +146,18 @@ class TrainConfig(RunConfig):
     @property
     def total_epochs(self) -> int:
         return self.epochs + (self.stage2_epochs if self.stage2_data else 0)
+
+    def labels(self) -> tuple[str, ...]:
+        """The Dataset labels (:data:`specdepth.nets.samples.LABELS`) this run's losses need."""
+        wanted = (("object",) if self.object_share > 0 and self.task != "boundaries" else ()) + tuple(
+            h for h in ("reliability", "transparent") if h in (self.heads or []))
+        return wanted
+
+    def selection(self) -> str:
+        """The resolved :attr:`select`: "loss" or "object_normal_mean"."""
+        if self.select != "auto":
+            return self.select
+        return "object_normal_mean" if self.object_share > 0 and self.val and self.task != "boundaries" else "loss"
 
     def jitter_on(self) -> bool:
         return self.augment.jitter if self.augment.jitter is not None else self.task != "normals"
@@ -160,8 +185,32 @@ class TrainConfig(RunConfig):
             problems.append("learning rates must be positive")
         if self.workers < 0:
             problems.append(f"workers must be >= 0, got {self.workers}")
-        if self.normal_loss not in ("cosine", "angle"):
-            problems.append(f"normal loss must be cosine or angle, got {self.normal_loss!r}")
+        from specdepth.nets.samples import INPUTS
+
+        heads = list(self.heads or [])
+        unknown = [h for h in heads if h not in ("confidence", "reliability", "transparent")]
+        if unknown:
+            problems.append(f"unknown heads {unknown}; choose from confidence, reliability, transparent")
+        if "confidence" in heads and self.task == "boundaries":
+            problems.append("the confidence head belongs to the normals: train normals or joint for it")
+        if self.normal_loss not in ("cosine", "angle", "aleatoric"):
+            problems.append(f"normal loss must be cosine, angle or aleatoric, got {self.normal_loss!r}")
+        elif (self.normal_loss == "aleatoric") != ("confidence" in heads) and self.task != "boundaries":
+            problems.append("--normal-loss aleatoric and the confidence head go together: give both "
+                            "(--heads confidence --normal-loss aleatoric) or neither")
+        if self.input_layout not in INPUTS:
+            problems.append(f"input layout must be one of {', '.join(INPUTS)}, got {self.input_layout!r}")
+        if not 0.0 <= self.object_share <= 1.0:
+            problems.append(f"object share must be in [0, 1], got {self.object_share}")
+        if not 0.0 <= self.object_crop_p <= 1.0:
+            problems.append(f"object crop probability must be in [0, 1], got {self.object_crop_p}")
+        lo, hi = self.object_crop_scale
+        if not 0 < lo <= hi:
+            problems.append(f"object crop scale must be (low, high) with 0 < low <= high, got {self.object_crop_scale}")
+        if self.select not in SELECTIONS:
+            problems.append(f"select must be one of {', '.join(SELECTIONS)}, got {self.select!r}")
+        elif self.select == "object_normal_mean" and (self.task == "boundaries" or not self.val):
+            problems.append("selecting the epoch by the object normals needs a normal head and --val DIR")
         if self.max_samples is not None and self.max_samples < 1:
             problems.append(f"max samples must be >= 1, got {self.max_samples}")
         if self.pretrained:
@@ -180,6 +229,7 @@ class TrainConfig(RunConfig):
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["resolution"] = list(self.resolution)
+        d["object_crop_scale"] = list(self.object_crop_scale)
         d["augment"]["blur_sigma"] = list(self.augment.blur_sigma)
         return d
 
@@ -191,4 +241,5 @@ class TrainConfig(RunConfig):
             aug["blur_sigma"] = tuple(aug["blur_sigma"])
         cfg = cls(**data, augment=Augment(**aug))
         cfg.resolution = tuple(cfg.resolution)
+        cfg.object_crop_scale = tuple(cfg.object_crop_scale)
         return cfg

@@ -191,22 +191,35 @@ def _read_regions(folder: Path) -> dict[str, np.ndarray] | None:
     return sample_regions(sample["mask"], sample["material_class"])
 
 
-def evaluate_folders(predict: Callable[[np.ndarray], tuple], folders: list[Path], outputs: Iterable[str],
-                     progress: Callable[[int], None] | None = None) -> MapMetrics:
-    """Run ``predict(color) -> (normals | None, boundary | None)`` on each sample folder at its
-    stored size and score the outputs named in ``outputs`` ("normals", "boundary"); normals also
-    per region where the sample has mask.png (:func:`sample_regions`), and the raw-depth
-    reliability labels where it has raw_depth.png (:class:`RawDepthReliability`)."""
+def _unpack(result) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """(normals, boundary, reliability) of a predictor's result: a (normals, boundary) tuple, or
+    the dict of :meth:`specdepth.nets.predict.Predictor.predict_all`."""
+    if isinstance(result, dict):
+        return result.get("normals"), result.get("boundary"), result.get("reliability")
+    normals, boundary = result
+    return normals, boundary, None
+
+
+def evaluate_folders(predict: Callable[..., tuple | dict], folders: list[Path], outputs: Iterable[str],
+                     progress: Callable[[int], None] | None = None, depth_input: bool = False) -> MapMetrics:
+    """Run ``predict(color) -> (normals | None, boundary | None)`` (or a dict of outputs by name,
+    as :meth:`~specdepth.nets.predict.Predictor.predict_all`; with ``depth_input``
+    ``predict(color, raw_depth)``, raw depth in metres from raw_depth.png) on each sample folder at
+    its stored size and score the outputs named in ``outputs`` ("normals", "boundary"); normals
+    also per region where the sample has mask.png (:func:`sample_regions`), and the raw-depth
+    reliability labels where it has raw_depth.png (:class:`RawDepthReliability`), with the
+    predicted ``reliability`` scored where the network returns one."""
     from specdepth.nets.samples import read_item
     from specdepth.scene.sample import FILES, read_sample
 
-    outputs = set(outputs)
+    outputs = set(outputs) & {"normals", "boundary"}
     task = "joint" if outputs == {"normals", "boundary"} else ("normals" if "normals" in outputs else "boundaries")
     metrics = MapMetrics()
     for i, folder in enumerate(folders):
-        item = read_item(folder, task)
+        item = read_item(folder, task, ("raw_depth",) if depth_input else ())
         regions = _read_regions(folder)
-        normals, boundary = predict(item["color"])
+        normals, boundary, reliability = _unpack(predict(item["color"], item["raw_depth"]) if depth_input
+                                                 else predict(item["color"]))
         if "normals" in outputs:
             metrics.add_normals(normals, item["normals"], name=folder.name, regions=regions)
         if "boundary" in outputs:
@@ -214,7 +227,7 @@ def evaluate_folders(predict: Callable[[np.ndarray], tuple], folders: list[Path]
         if all((folder / FILES[p]).is_file() for p in ("raw_depth", "depth")):
             depth = read_sample(folder, ("raw_depth", "depth"))
             metrics.add_raw_depth(depth["raw_depth"], depth["depth"], {"all": None, **(regions or {})},
-                                  name=folder.name)
+                                  prob=reliability, name=folder.name)
         if progress is not None:
             progress(i + 1)
     return metrics
@@ -244,14 +257,15 @@ def cleargrasp_frames(root: str | Path) -> list[dict[str, Path]]:
     return frames
 
 
-def evaluate_cleargrasp(predict: Callable[[np.ndarray], tuple], root: str | Path,
-                        size: tuple[int, int] | None = (424, 240)) -> dict:
+def evaluate_cleargrasp(predict: Callable[..., tuple | dict], root: str | Path,
+                        size: tuple[int, int] | None = (424, 240), depth_input: bool = False) -> dict:
     """Normal errors on ClearGrasp's real frames: over every pixel with a true normal and inside
     the transparent objects' masks (the glass); and, where a frame has its raw and opaque (true)
     depth, the raw-depth reliability labels over all pixels and the glass
     (:class:`RawDepthReliability`). The colour is resized to ``size`` = (W, H) (None: as stored,
     1280x720), the truth, mask and depths by nearest neighbour to the same size. No boundaries:
-    the real frames have no boundary truth."""
+    the real frames have no boundary truth. ``predict`` as in :func:`evaluate_folders` (with
+    ``depth_input`` it gets the frame's raw depth, metres; frames without one are an InputError)."""
     from specdepth.io import read_color
     from specdepth.io.cleargrasp import read_cleargrasp_depth, read_cleargrasp_mask, read_cleargrasp_normals
 
@@ -272,16 +286,21 @@ def evaluate_cleargrasp(predict: Callable[[np.ndarray], tuple], root: str | Path
             valid = resized(valid.astype(np.uint8)) > 0
             if mask is not None:
                 mask = resized(mask.astype(np.uint8)) > 0
-        normals, _ = predict(color)
+        raw = None
+        if frame["raw"] is not None:
+            raw = resized(read_cleargrasp_depth(frame["raw"]))
+        if depth_input and raw is None:
+            raise InputError(f"{frame['name']}: no raw depth in {root}; an RGB-D network needs it (use an RGB network)")
+        normals, _, reliability = _unpack(predict(color, raw) if depth_input else predict(color))
         if normals is None:
             raise InputError("ClearGrasp evaluation needs a normals network (task normals or joint)")
         everywhere.add_normals(normals, truth, valid, name=frame["name"])
         if mask is not None:
             inside.add_normals(normals, truth, valid & mask, name=frame["name"])
         if frame["raw"] is not None and frame["truth"] is not None:
-            raw, depth = (resized(read_cleargrasp_depth(frame[k])) for k in ("raw", "truth"))
+            depth = resized(read_cleargrasp_depth(frame["truth"]))
             everywhere.add_raw_depth(raw, depth, {"all": None} | ({"glass": mask} if mask is not None else {}),
-                                     name=frame["name"])
+                                     prob=reliability, name=frame["name"])
     out = {"root": str(root), "frames": len(everywhere.normal_rows),
            "size": list(size) if size is not None else "as stored",
            "convention": "ClearGrasp (x, y up, z to viewer) converted to OpenCV (x, -y, -z); (-1,-1,-1) = no normal",

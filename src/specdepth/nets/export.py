@@ -1,9 +1,11 @@
 """ONNX export of trained weights, checked against PyTorch.
 
-The graph takes ``color``: float32 (N, 3, H, W), normalised as the model card's ``input`` says,
-H and W multiples of the card's stride (dynamic N, H, W), and returns the card's outputs in
-order: ``normals`` (N, 3, H, W) unit vectors and/or ``boundary`` (N, 1, H, W) probability
-(sigmoid applied). Exported with the TorchScript-based exporter (``dynamo=False``) at opset 18,
+The graph takes ``color``: float32 (N, 3, H, W), normalised as the model card's ``input`` says
+(RGB-D networks: ``rgbd`` (N, 5, H, W), the colour so, then raw depth and its validity), H and W
+multiples of the card's stride (dynamic N, H, W), and returns the card's outputs in order, one
+named output per head: ``normals`` (N, 3, H, W) unit vectors, ``boundary`` (N, 1, H, W)
+probability, ``confidence`` (N, 1, H, W) κ, ``reliability``, ``transparent`` (N, 1, H, W)
+probabilities (sigmoid applied). Exported with the TorchScript-based exporter (``dynamo=False``) at opset 18,
 which matched eager PyTorch within 1.4e-4 here and runs faster under ONNX Runtime.
 The card beside the .onnx gets ``"onnx": {"file", "sha256", "opset", "max_abs_diff_vs_torch"}``.
 The material network's graph (:func:`export_material_onnx`) takes ``image`` (N, C, S, S).
@@ -23,6 +25,7 @@ from specdepth.nets.material import TASK as MATERIAL_TASK
 from specdepth.nets.models import InferenceNet, load_weights
 
 INPUT_NAME = "color"
+RGBD_INPUT_NAME = "rgbd"
 MATERIAL_INPUT_NAME = "image"
 CHECK_SIZE = (96, 128)  # (H, W) of the random check input, times the stride multiple
 
@@ -48,18 +51,20 @@ def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tol
     net = InferenceNet(model).eval()
     stride = model.stride
     h, w = (-(-CHECK_SIZE[0] // stride) * stride, -(-CHECK_SIZE[1] // stride) * stride)
-    x = torch.randn(1, 3, h, w, generator=torch.Generator().manual_seed(0))
+    channels = int(getattr(model, "in_channels", 3))
+    input_name = INPUT_NAME if channels == 3 else RGBD_INPUT_NAME
+    x = torch.randn(1, channels, h, w, generator=torch.Generator().manual_seed(0))
     names = list(net.outputs)
-    axes = {INPUT_NAME: {0: "batch", 2: "height", 3: "width"}} | {n: {0: "batch", 2: "height", 3: "width"} for n in names}
+    axes = {input_name: {0: "batch", 2: "height", 3: "width"}} | {n: {0: "batch", 2: "height", 3: "width"} for n in names}
     with atomic_write(out) as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(net, (x,), str(tmp), input_names=[INPUT_NAME], output_names=names, dynamic_axes=axes,
+        torch.onnx.export(net, (x,), str(tmp), input_names=[input_name], output_names=names, dynamic_axes=axes,
                           opset_version=opset, dynamo=False, do_constant_folding=True)
         diff = _compare(net, tmp, x)
         if not diff <= check_tolerance:
             raise RuntimeError(f"ONNX export differs from PyTorch by {diff:.3g} (> {check_tolerance}); not written")
     entry = {"file": out.name, "sha256": sha256_file(out), "opset": opset, "max_abs_diff_vs_torch": diff,
-             "input": {"name": INPUT_NAME, "shape": "(N, 3, H, W) float32, H and W multiples of the stride"},
+             "input": {"name": input_name, "shape": f"(N, {channels}, H, W) float32, H and W multiples of the stride"},
              "outputs": names}
     new_card = dict(card) | {"onnx": entry}
     target = card_path(out)
@@ -76,7 +81,7 @@ def _compare(net: torch.nn.Module, onnx_path: Path, x: torch.Tensor) -> float:
     session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     with torch.inference_mode():
         ref = [t.numpy() for t in net(x)]
-    got = session.run(None, {INPUT_NAME: x.numpy()})
+    got = session.run(None, {session.get_inputs()[0].name: x.numpy()})
     return float(max(np.abs(a - b).max() for a, b in zip(ref, got)))
 
 

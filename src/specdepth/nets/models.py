@@ -6,13 +6,15 @@ training) feeds a U-Net or DeepLabV3 decoder and one head per output:
 - ``normals``: 3 channels, L2-normalised over the channels in float32 (also under bf16): unit
   vectors in the OpenCV camera frame, as the training data stores them;
 - ``boundary``: 1 channel of logits (the inference wrappers of :mod:`~specdepth.nets.predict`
-  and :mod:`~specdepth.nets.export` apply the sigmoid).
+  and :mod:`~specdepth.nets.export` apply the sigmoid); optional extra ``heads`` (:data:`HEADS`):
+  ``confidence`` (κ = elu + 1 + 0.01 > 0, the normals' angular concentration, Bae et al. 2021),
+  ``reliability`` and ``transparent`` (logits of P(raw depth missing or wrong), P(transparent)).
 
 ``task="joint"`` shares one encoder between both heads; ``joint_decoder`` chooses one shared
 decoder (cheapest) or a decoder per head. :class:`SpecNet.forward` maps (B, 3, H, W), H and W
-multiples of :attr:`SpecNet.stride` (32 for U-Net, 8 for DeepLabV3;
-:func:`specdepth.nets.padding.pad_to_multiple` pads), to ``{"normals": (B, 3, H, W),
-"boundary": (B, 1, H, W)}`` (the task's keys only).
+(B, 5, H, W) for ``in_channels=5``
+(RGB-D), multiples of :attr:`SpecNet.stride` (32 for U-Net, 8 for DeepLabV3; :func:`pad_to_multiple
+<specdepth.nets.padding.pad_to_multiple>` pads), to ``{"normals": (B, 3, H, W), "boundary": ...}``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,13 @@ from specdepth.nets import ARCHS, ENCODERS, JOINT_DECODERS, TASKS
 from specdepth.nets.card import CARD_FORMAT, OUTPUT_DOCS, card_path, read_card, sha256_file, utc_now, verify_hash
 
 OUTPUTS = {"normals": ("normals",), "boundaries": ("boundary",), "joint": ("normals", "boundary")}
-CHANNELS = {"normals": 3, "boundary": 1}
+#: The optional extra heads, after the task's outputs (1 channel each).
+HEADS = ("confidence", "reliability", "transparent")
+CHANNELS = {"normals": 3, "boundary": 1, "confidence": 1, "reliability": 1, "transparent": 1}
+#: Heads whose raw output is logits (inference applies the sigmoid).
+LOGIT_OUTPUTS = ("boundary", "reliability", "transparent")
+#: The smallest κ of the confidence head (as Bae et al.): κ = elu(x) + 1 + KAPPA_MIN.
+KAPPA_MIN = 0.01
 DEFAULT_UNET_DECODER = (256, 128, 64, 32, 16)
 
 
@@ -42,15 +50,20 @@ class SpecNet(nn.Module):
     """Encoder + decoder(s) + heads; see the module docstring. Build it with :func:`build_model`."""
 
     def __init__(self, task: str, arch: str, encoder: str, joint_decoder: str = "shared",
-                 decoder_channels: Sequence[int] | int | None = None, in_channels: int = 3) -> None:
+                 decoder_channels: Sequence[int] | int | None = None, in_channels: int = 3,
+                 heads: Sequence[str] = ()) -> None:
         super().__init__()
         import segmentation_models_pytorch as smp
         from segmentation_models_pytorch.base import SegmentationHead
         from segmentation_models_pytorch.base import initialization as init
 
         self.task, self.arch, self.encoder_name, self.joint_decoder = task, arch, encoder, joint_decoder
-        self.outputs = OUTPUTS[task]
-        routes = {name: ("shared" if task == "joint" and joint_decoder == "shared" else name) for name in self.outputs}
+        self.heads_extra = tuple(heads)
+        self.in_channels = int(in_channels)
+        self.outputs = OUTPUTS[task] + self.heads_extra
+        routes = {name: ("shared" if task == "joint" and joint_decoder == "shared" else name) for name in OUTPUTS[task]}
+        for name in self.heads_extra:  # extra heads share a decoder: the normals' (confidence) or the first one
+            routes[name] = routes["normals"] if name == "confidence" else routes[OUTPUTS[task][0]]
         kwargs: dict = {"encoder_name": encoder, "encoder_weights": None, "in_channels": in_channels, "classes": 1}
         if arch == "unet":
             channels = tuple(decoder_channels) if decoder_channels is not None else DEFAULT_UNET_DECODER
@@ -83,6 +96,9 @@ class SpecNet(nn.Module):
         """Raise ValueError unless x is (B, in_channels, H, W) with H, W multiples of the stride."""
         if x.ndim != 4:
             raise ValueError(f"input must be (B, C, H, W), got shape {tuple(x.shape)}")
+        if int(x.shape[1]) != self.in_channels:
+            raise ValueError(f"input has {int(x.shape[1])} channels; this network takes {self.in_channels} "
+                             f"({'RGB' if self.in_channels == 3 else 'RGB, raw depth, depth validity'})")
         h, w = int(x.shape[-2]), int(x.shape[-1])
         if h % self.stride or w % self.stride:
             ph, pw = padded_size(h, w, self.stride)
@@ -100,6 +116,8 @@ class SpecNet(nn.Module):
             y = self.heads[name](decoded[self.routes[name]])
             if name == "normals":
                 y = F.normalize(y.float(), dim=1, eps=1e-6)
+            elif name == "confidence":
+                y = F.elu(y.float()) + (1.0 + KAPPA_MIN)
             out[name] = y
         return out
 
@@ -113,7 +131,7 @@ def is_known_encoder(name: str) -> bool:
 
 def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_decoder: str = "shared",
                 decoder_channels: Sequence[int] | int | None = None, seed: int | None = None,
-                pretrained: bool = False) -> SpecNet:
+                pretrained: bool = False, heads: Sequence[str] = (), in_channels: int = 3) -> SpecNet:
     """The network for ``task`` ("normals" | "boundaries" | "joint").
 
     Args:
@@ -127,9 +145,12 @@ def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_
         seed: seed torch's generator before building, for reproducible initial weights.
         pretrained: start the encoder from ImageNet weights (:mod:`specdepth.nets.pretrained`:
             the ``timm-``/``tu-tf_efficientnet_lite0..2`` encoders, wheels in the ``[train]`` extra).
+        heads: extra heads, a subset of :data:`HEADS` ("confidence" needs a normal head).
+        in_channels: 3 (RGB) or 5 (RGB-D: RGB, raw depth, its validity; see
+            :data:`specdepth.nets.samples.INPUT_CHANNELS`).
 
     Raises:
-        ValueError: an unknown task, arch, joint_decoder or encoder name.
+        ValueError: an unknown task, arch, joint_decoder, encoder name or head, or bad in_channels.
         InputError: ``pretrained`` for an encoder without ImageNet weights installed.
     """
     if task not in TASKS:
@@ -141,16 +162,31 @@ def build_model(task: str, arch: str = "unet", encoder: str = "resnet18", joint_
     if not is_known_encoder(encoder):
         raise ValueError(f"unknown encoder {encoder!r}; candidates: {', '.join(ENCODERS)} "
                          "(or any name in segmentation_models_pytorch.encoders.get_encoder_names(), or tu-<timm model>)")
+    heads = check_heads(task, heads)
+    if in_channels not in (3, 5):
+        raise ValueError(f"in_channels must be 3 (RGB) or 5 (RGB-D), got {in_channels}")
     if seed is not None:
         torch.manual_seed(seed)
     if pretrained:
         from specdepth.nets.pretrained import load_imagenet_weights, require_pretrained
 
         require_pretrained(encoder)
-    model = SpecNet(task, arch, encoder, joint_decoder, decoder_channels)
+    model = SpecNet(task, arch, encoder, joint_decoder, decoder_channels, in_channels, heads)
     if pretrained:
         load_imagenet_weights(model.encoder, encoder)
     return model
+
+
+def check_heads(task: str, heads: Sequence[str]) -> tuple[str, ...]:
+    """``heads`` as a tuple in :data:`HEADS` order; ValueError for an unknown head or a confidence
+    head without normals."""
+    heads = tuple(dict.fromkeys(heads))
+    unknown = [h for h in heads if h not in HEADS]
+    if unknown:
+        raise ValueError(f"unknown heads {unknown}; choose from {', '.join(HEADS)}")
+    if "confidence" in heads and "normals" not in OUTPUTS.get(task, ()):
+        raise ValueError(f"the confidence head belongs to the normals; task {task!r} has none (use normals or joint)")
+    return tuple(h for h in HEADS if h in heads)
 
 
 def model_spec(model: SpecNet) -> dict:
@@ -160,9 +196,12 @@ def model_spec(model: SpecNet) -> dict:
     if not isinstance(model, SpecNet) and hasattr(model, "spec"):
         return model.spec()
     channels = model.decoder_channels
-    return {"task": model.task, "arch": model.arch, "encoder": model.encoder_name, "joint_decoder": model.joint_decoder,
+    spec = {"task": model.task, "arch": model.arch, "encoder": model.encoder_name, "joint_decoder": model.joint_decoder,
             "decoder_channels": list(channels) if isinstance(channels, tuple) else channels, "stride": model.stride,
             "outputs": list(model.outputs)}
+    if model.heads_extra or model.in_channels != 3:  # absent: RGB, no extra heads (cards of before)
+        spec |= {"heads": list(model.heads_extra), "in_channels": model.in_channels}
+    return spec
 
 
 def model_from_spec(spec: dict) -> SpecNet:
@@ -173,12 +212,14 @@ def model_from_spec(spec: dict) -> SpecNet:
         return material_from_spec(spec)
     channels = spec.get("decoder_channels")
     return build_model(spec["task"], spec["arch"], spec["encoder"], spec.get("joint_decoder", "shared"),
-                       tuple(channels) if isinstance(channels, list) else channels)
+                       tuple(channels) if isinstance(channels, list) else channels,
+                       heads=tuple(spec.get("heads", ())), in_channels=int(spec.get("in_channels", 3)))
 
 
 class InferenceNet(nn.Module):
     """``model`` for inference and export: returns a tuple in the order of ``model.outputs``,
-    normals (B, 3, H, W) unit and boundary probability (B, 1, H, W) = sigmoid(logits)."""
+    normals (B, 3, H, W) unit, confidence κ (B, 1, H, W) as is, and the probabilities
+    (sigmoid of the logits) of boundary, reliability (raw depth missing or wrong) and transparent."""
 
     def __init__(self, model: SpecNet) -> None:
         super().__init__()
@@ -187,7 +228,7 @@ class InferenceNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
         out = self.model(x)
-        return tuple(torch.sigmoid(out[name].float()) if name == "boundary" else out[name] for name in self.outputs)
+        return tuple(torch.sigmoid(out[name].float()) if name in LOGIT_OUTPUTS else out[name] for name in self.outputs)
 
 
 # ------------------------------------------------------------------ weights files (nets.card)

@@ -1,6 +1,9 @@
 """The training loop (thesis III.3): Adam (lr 1e-4), ReduceLROnPlateau (x0.1 after 2 epochs
 without improvement of the validation loss, else the training loss), the training set reshuffled
-every epoch, optionally a second stage on a second dataset at a lower learning rate.
+every epoch, optionally a second stage on a second dataset at a lower learning rate. The best
+epoch has the lowest validation loss (else training loss), or with ``select`` "object_normal_mean"
+(chosen by "auto" when ``object_share`` > 0 and there is --val) the lowest validation mean angle
+over object pixels.
 
 ``RUN_DIR`` after a run::
 
@@ -39,8 +42,10 @@ from specdepth.nets.models import build_model
 from specdepth.nets.samples import dataset_summary, find_samples
 
 CONFIG_FILE, LOG_FILE = "config.json", "log.csv"
-LOG_COLUMNS = ("epoch", "stage", "lr", "train_loss", "train_normal_loss", "train_boundary_loss", "val_loss") + tuple(
-    f"val_{k}" for k in FLAT_KEYS) + ("best", "epoch_seconds", "step_seconds", "data_seconds", "samples")
+LOG_COLUMNS = ("epoch", "stage", "lr", "train_loss", "train_normal_loss", "train_boundary_loss",
+               "train_reliability_loss", "train_transparent_loss", "val_loss") + tuple(
+    f"val_{k}" for k in FLAT_KEYS + ("object_normal_mean",)) + ("best", "epoch_seconds", "step_seconds", "data_seconds",
+                                                               "samples")
 # Options that may differ when a run is resumed; everything else comes from RUN_DIR/config.json.
 RESUMABLE = ("epochs", "stage2_epochs", "workers", "progress", "threads", "device")
 
@@ -91,10 +96,18 @@ def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
     config.check()
     if config.stage2_epochs and not config.stage2_data:
         raise InputError("--stage2-epochs needs --stage2-data DIR")
-    train_folders = find_samples(config.data, config.task, config.max_samples)
+    found = dict(inputs=config.input_layout, labels=config.labels())
+    train_folders = find_samples(config.data, config.task, config.max_samples, **found)
+    if config.object_crop_p > 0:  # object crops read the instance mask
+        from specdepth.nets.samples import missing_extras
+
+        problem = next((p for p in (missing_extras(f, ("mask",)) for f in train_folders) if p), None)
+        if problem:
+            raise InputError(f"{problem} (--object-crop-p crops around the objects of mask.png)")
     config.train_samples = len(train_folders)
-    config.val_samples = len(find_samples(config.val, config.task)) if config.val else None
-    config.stage2_samples = len(find_samples(config.stage2_data, config.task)) if config.stage2_data else None
+    config.val_samples = len(find_samples(config.val, config.task, **found)) if config.val else None
+    config.stage2_samples = len(find_samples(config.stage2_data, config.task, **found)) if config.stage2_data else None
+    config.select = config.selection()
     if config.normalization == "imagenet":
         config.mean, config.std = list(IMAGENET_MEAN), list(IMAGENET_STD)
     elif config.mean is None or config.std is None:
@@ -154,29 +167,42 @@ def _batches(loader, device: torch.device, channels_last: bool):
         yield out
 
 
+def _loss(out: dict, batch: dict, config: TrainConfig):
+    return task_loss(out, batch, config.normal_loss, config.boundary_weight, config.boundary_loss_weight,
+                     config.object_share if config.task != "boundaries" else 0.0,
+                     {"reliability": config.reliability_loss_weight, "transparent": config.transparent_loss_weight})
+
+
 def validate(model, loader, config: TrainConfig, device: torch.device) -> tuple[float, dict[str, float]]:
-    """(mean validation loss, :meth:`MapMetrics.flat` metrics) of ``model`` over ``loader``."""
+    """(mean validation loss, :meth:`MapMetrics.flat` metrics of ``model`` over ``loader``, and
+    ``object_normal_mean``, the pooled mean angle over object pixels, where the items carry
+    the object mask)."""
     model.eval()
     metrics = MapMetrics()
     total, count = 0.0, 0
     with torch.no_grad(), torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
         for batch in _batches(loader, device, config.channels_last):
             out = model(batch["image"])
-            loss, _ = task_loss(out, batch, config.normal_loss, config.boundary_weight, config.boundary_loss_weight)
+            loss, _ = _loss(out, batch, config)
             n = batch["image"].shape[0]
             total += float(loss) * n
             count += n
             if "normals" in out:
                 pred = out["normals"].float().permute(0, 2, 3, 1).cpu().numpy()
                 truth = batch["normals"].permute(0, 2, 3, 1).cpu().numpy()
+                objects = batch["object"].cpu().numpy() if "object" in batch else None
                 for i in range(n):
-                    metrics.add_normals(pred[i], truth[i])
+                    metrics.add_normals(pred[i], truth[i], regions=None if objects is None else {"objects": objects[i]})
             if "boundary" in out:
                 prob = torch.sigmoid(out["boundary"].float())[:, 0].cpu().numpy()
                 truth = batch["boundary"][:, 0].cpu().numpy()
                 for i in range(n):
                     metrics.add_boundary(prob[i], truth[i])
-    return total / max(count, 1), metrics.flat()
+    flat = metrics.flat()
+    regions = metrics.result().get("normal_regions", {})
+    if "objects" in regions:
+        flat["object_normal_mean"] = regions["objects"]["pooled"]["mean"]
+    return total / max(count, 1), flat
 
 
 def _card(config: TrainConfig, epoch: int, metrics: dict, seconds: float, device: torch.device) -> dict:
@@ -186,15 +212,21 @@ def _card(config: TrainConfig, epoch: int, metrics: dict, seconds: float, device
     if config.stage2_data:
         stage2 = {"path": config.stage2_data, "samples": config.stage2_samples, "epochs": config.stage2_epochs,
                   "lr": config.stage2_lr}
+    from specdepth.nets.samples import DEPTH_SCALE_M
+
+    layout = {"layout": config.input_layout}
+    if config.input_layout == "rgbd":
+        layout["depth"] = (f"channels 4, 5: raw depth in metres / {DEPTH_SCALE_M:g} (0 where missing) and its validity "
+                           "(1 where raw > 0), no mean/std")
     return {
         "input": {"color": "RGB uint8 / 255, then (x - mean) / std per channel", "mean": config.mean, "std": config.std,
-                  "normalization": config.normalization, "training_resolution": list(config.resolution)},
+                  "normalization": config.normalization, "training_resolution": list(config.resolution), **layout},
         "training": {"data": dataset_summary(config.data, config.train_samples or 0),
                      "val": {"path": config.val, "samples": config.val_samples} if config.val else None,
                      "stage2": stage2, "epochs": config.total_epochs, "epoch_selected": epoch,
                      "seconds": round(seconds, 1), "device": str(device)},
         "settings": config.to_dict(),
-        "metrics": {"epoch": epoch, **metrics},
+        "metrics": {"epoch": epoch, "selected_by": config.selection(), **metrics},
         "created": utc_now(),
         "versions": config.versions,
     }
@@ -224,9 +256,12 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
     if config.threads and device.type == "cpu":
         torch.set_num_threads(config.threads)
 
+    from specdepth.nets.samples import INPUT_CHANNELS
+
     model = build_model(config.task, config.arch, config.encoder, config.joint_decoder,
                         tuple(config.decoder_channels) if isinstance(config.decoder_channels, list) else config.decoder_channels,
-                        seed=config.seed, pretrained=config.pretrained and not resume).to(device)
+                        seed=config.seed, pretrained=config.pretrained and not resume, heads=tuple(config.heads or ()),
+                        in_channels=INPUT_CHANNELS[config.input_layout]).to(device)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -240,15 +275,21 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
     if world.distributed:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
 
-    common = dict(task=config.task, size=config.resolution, mean=config.mean, std=config.std)
-    train_sets = {1: SampleDataset(find_samples(config.data, config.task, config.max_samples), augment=config.augment,
-                                   jitter=config.jitter_on(), seed=config.seed, **common)}
+    found = dict(inputs=config.input_layout, labels=config.labels())
+    common = dict(task=config.task, size=config.resolution, mean=config.mean, std=config.std, **found)
+    crops = dict(object_crop_p=config.object_crop_p, object_crop_scale=tuple(config.object_crop_scale))
+    train_sets = {1: SampleDataset(find_samples(config.data, config.task, config.max_samples, **found),
+                                   augment=config.augment, jitter=config.jitter_on(), seed=config.seed, **common, **crops)}
     if config.stage2_data:
-        train_sets[2] = SampleDataset(find_samples(config.stage2_data, config.task), augment=config.augment,
-                                      jitter=config.jitter_on(), seed=seed_for(config.seed, 2), **common)
+        train_sets[2] = SampleDataset(find_samples(config.stage2_data, config.task, **found), augment=config.augment,
+                                      jitter=config.jitter_on(), seed=seed_for(config.seed, 2), **common, **crops)
     val_loader = None
     if config.val and world.main:
-        val_set = SampleDataset(find_samples(config.val, config.task), **common)
+        val_folders = find_samples(config.val, config.task, **found)
+        val_common = common
+        if config.task != "boundaries" and "object" not in found["labels"] and _all_have_masks(val_folders):
+            val_common = common | {"labels": tuple(found["labels"]) + ("object",)}  # the object-pixel metric
+        val_set = SampleDataset(val_folders, **val_common)
         val_loader = DataLoader(val_set, batch_size=config.batch, num_workers=config.workers,
                                 pin_memory=device.type == "cuda")
     log = _Log(run_dir / LOG_FILE, start) if world.main else None
@@ -271,7 +312,7 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
             lr = optimizer.param_groups[0]["lr"]
             task_id = progress.add_task(f"epoch {epoch}/{config.total_epochs}" + (" (stage 2)" if stage == 2 else ""),
                                         total=len(loader), loss="-")
-            sums = {"loss": 0.0, "normals": 0.0, "boundary": 0.0}
+            sums = {"loss": 0.0, "normals": 0.0, "boundary": 0.0, "reliability": 0.0, "transparent": 0.0}
             seen, step_s, data_s = 0, 0.0, 0.0
             t_epoch = t_data = time.perf_counter()
             for batch in _batches(loader, device, config.channels_last):
@@ -279,7 +320,7 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
                 data_s += t0 - t_data
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
                     out = net(batch["image"])
-                loss, parts = task_loss(out, batch, config.normal_loss, config.boundary_weight, config.boundary_loss_weight)
+                loss, parts = _loss(out, batch, config)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
@@ -298,8 +339,13 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
             if val_loader is not None:
                 val_loss, val_metrics = validate(model, val_loader, config, device)
             val_loss = distributed.broadcast_floats([val_loss], world)[0] if config.val else val_loss
-            monitored = val_loss if config.val else train_loss
-            scheduler.step(monitored)
+            loss_monitored = val_loss if config.val else train_loss
+            scheduler.step(loss_monitored)
+            monitored = loss_monitored  # the selection metric (config.select)
+            if config.selection() == "object_normal_mean":
+                obj = val_metrics.get("object_normal_mean", math.nan) if val_loader is not None else math.nan
+                monitored = distributed.broadcast_floats([obj], world)[0]
+                monitored = 180.0 if math.isnan(monitored) else monitored  # no object pixel: the worst angle
             improved = monitored < best
             if improved:
                 best, best_epoch = monitored, epoch
@@ -307,6 +353,7 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
             last = {"epoch": epoch, "stage": stage, "lr": lr, "train_loss": train_loss,
                     "train_normal_loss": sums["normals"] / max(seen, 1) if "normals" in model.outputs else None,
                     "train_boundary_loss": sums["boundary"] / max(seen, 1) if "boundary" in model.outputs else None,
+                    **{f"train_{k}_loss": sums[k] / max(seen, 1) for k in ("reliability", "transparent") if k in model.outputs},
                     "val_loss": val_loss if config.val else None, **{f"val_{k}": v for k, v in val_metrics.items()},
                     "best": int(improved), "epoch_seconds": time.perf_counter() - t_epoch,
                     "step_seconds": step_s / steps, "data_seconds": data_s / steps, "samples": seen * world.size}
@@ -314,14 +361,15 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
                 if improved:
                     from specdepth.nets.models import save_weights
 
-                    metrics = {"loss": monitored, **val_metrics}
+                    metrics = {"loss": loss_monitored, **val_metrics}
                     save_weights(model, run_dir / f"{config.weights_name}.safetensors",
                                  _card(config, epoch, metrics, seconds, device))
                 save_checkpoint(run_dir, model, optimizer, scheduler,
                                 {"epoch": epoch, "stage": stage, "best": best, "best_epoch": best_epoch, "seconds": seconds})
                 log.add(last)
                 summary = ", ".join(f"{k} {v:.4g}" for k, v in last.items()
-                                    if k in ("train_loss", "val_loss", "val_normal_mean", "val_boundary_ods_f")
+                                    if k in ("train_loss", "val_loss", "val_normal_mean", "val_object_normal_mean",
+                                             "val_boundary_ods_f")
                                     and isinstance(v, float) and not math.isnan(v))
                 if config.progress:
                     console.print(f"epoch {epoch}/{config.total_epochs}: {summary}, lr {lr:.2g}, "
@@ -329,6 +377,12 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
             distributed.barrier(world)
     return {"epochs": config.total_epochs, "best_epoch": best_epoch, "best_loss": best, "run_dir": str(run_dir),
             "weights": str(run_dir / f"{config.weights_name}.safetensors"), "last": last}
+
+
+def _all_have_masks(folders) -> bool:
+    from specdepth.scene.sample import FILES
+
+    return bool(folders) and all((Path(f) / FILES["mask"]).is_file() for f in folders)
 
 
 def _scheduler(optimizer, config: TrainConfig):
