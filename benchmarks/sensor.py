@@ -26,59 +26,18 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 # (centre m, radius m, (metallic, roughness)) on the table z = 0, seen from (0, -0.4, 0.35)
 SPHERES = (((0.0, 0.0, 0.04), 0.04, (1.0, 0.03)), ((0.08, 0.03, 0.03), 0.03, (0.0, 0.2)),
            ((-0.08, 0.02, 0.03), 0.03, (0.0, 0.9)))
 
 
-def _material(metallic: float, roughness: float) -> dict:
-    return {"finish": "any", "base_color": [0.5, 0.5, 0.5], "metallic": metallic, "roughness": roughness,
-            "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
-
-
-def analytic_sample(camera: str, eye=(0.0, -0.4, 0.35), target=(0.0, 0.0, 0.02), table_m=3.0) -> dict:
-    """A read_sample-like dict of SPHERES on a matte table, ray cast at the camera preset."""
+def analytic_sample(camera: str) -> dict:
+    """SPHERES on a matte table, ray cast at the camera preset (the rule-level tests' scene)."""
     from specdepth.scene import preset
+    from specdepth.scene.analytic.spheres import spheres_on_table
 
-    k = preset(camera)
-    o, z = np.asarray(eye, float), np.asarray(target, float) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    r = np.stack([x, np.cross(z, x), z])  # camera from world
-    w2c = np.eye(4)
-    w2c[:3, :3], w2c[:3, 3] = r, -r @ o
-    rays = k.rays()
-    d = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
-    dw = d @ r  # world directions
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -o[2] / dw[..., 2]
-    hit = (t > 0) & np.isfinite(t)
-    p = o + dw * np.where(hit, t, 0)[..., None]
-    hit &= (np.abs(p[..., 0]) <= table_m / 2) & (np.abs(p[..., 1]) <= table_m / 2)
-    best, nw, ids, objects = np.where(hit, t, np.inf), np.zeros(k.shape + (3,)), np.zeros(k.shape, np.uint8), []
-    nw[hit] = [0.0, 0.0, 1.0]
-    for i, (c, radius, mat) in enumerate(SPHERES, start=1):
-        oc = o - np.asarray(c, float)
-        b = dw @ oc
-        disc = b * b - (oc @ oc - radius * radius)
-        ts = -b - np.sqrt(np.maximum(disc, 0.0))
-        h = (disc > 0) & (ts > 0) & (ts < best)
-        best, ids[h] = np.where(h, ts, best), i
-        nw[h] = (oc + dw[h] * ts[h, None]) / radius
-        objects.append({"pass_index": i, "shape": "uv_sphere", "material": _material(*mat)})
-    has = np.isfinite(best)
-    normals = (nw @ r.T).astype(np.float32)  # camera frame
-    normals[~has] = [0.0, 0.0, -1.0]
-    return {"depth": np.where(has, best * d[..., 2], 0.0).astype(np.float32), "normals": normals, "mask": ids,
-            "color": np.full(k.shape + (3,), 110, np.uint8),
-            "camera": {"intrinsics": k.to_dict(), "world_to_camera": w2c.tolist()},
-            "scene": {"seed": 7, "index": 0, "camera": {"preset": camera, "intrinsics": k.to_dict()},
-                      "table": {"z": 0.0, "size_m": [table_m, table_m], "rotation_deg": 0.0,
-                                "material": _material(0.0, 0.8)},
-                      "objects": objects}}
+    return spheres_on_table(preset(camera), (0.0, -0.4, 0.35), (0.0, 0.0, 0.02), spheres=SPHERES, preset_name=camera)
 
 
 def analytic(camera: str, repeats: int) -> None:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from specdepth.camera import Intrinsics
+from specdepth.scene.analytic.spheres import look_at, spheres_on_table
 from specdepth.io.depth import read_depth
 from specdepth.scene import SamplingSettings, custom, preset, sample_tabletop
 from specdepth.sensor import D435Rig, ir_intrinsics
@@ -17,66 +18,6 @@ from specdepth.sensor.outputs import write_raw_depth
 
 RIG = D435Rig()
 K = custom(160, 120, 40.0)  # fx = fy = 219.8 px; a custom camera's IR imagers copy it
-
-
-# --- analytic scenes: the table z = 0 and spheres, ray cast from a camera --------------------
-
-def _look_at(position, target) -> np.ndarray:
-    pos, look = np.asarray(position, float), np.asarray(target, float)
-    z = (look - pos) / np.linalg.norm(look - pos)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    r = np.stack([x, np.cross(z, x), z], axis=1)  # world from camera
-    m = np.eye(4)
-    m[:3, :3], m[:3, 3] = r.T, -r.T @ pos
-    return m
-
-
-def _material(metallic, roughness) -> dict:
-    return {"finish": "any", "base_color": [0.5, 0.5, 0.5], "metallic": metallic, "roughness": roughness,
-            "texture": {"kind": "plain", "scale": 1.0, "params": {}}}
-
-
-def analytic_sample(k: Intrinsics, position, target, spheres=(), table=(0.0, 0.8), preset_name="custom",
-                    seed=7, index=0, table_size=(3.0, 3.0)) -> dict:
-    """A read_sample-like dict. ``spheres``: (centre (3,), radius m, (metallic, roughness))."""
-    m = _look_at(position, target)
-    r = m[:3, :3]
-    rays = k.rays()
-    d = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
-    dw = d @ r  # world directions
-    o = np.asarray(position, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = -o[2] / dw[..., 2]
-    hit = (t > 0) & np.isfinite(t)
-    p = o + dw * np.where(hit, t, 0)[..., None]
-    hit &= (np.abs(p[..., 0]) <= table_size[0] / 2) & (np.abs(p[..., 1]) <= table_size[1] / 2)
-    best = np.where(hit, t, np.inf)
-    nw = np.zeros(k.shape + (3,))
-    nw[hit] = [0.0, 0.0, 1.0]
-    ids = np.zeros(k.shape, np.uint8)
-    objects = []
-    for i, (c, radius, mat) in enumerate(spheres, start=1):
-        oc = o - np.asarray(c, float)
-        b = dw @ oc
-        disc = b * b - (oc @ oc - radius * radius)
-        ts = -b - np.sqrt(np.maximum(disc, 0.0))
-        h = (disc > 0) & (ts > 0) & (ts < best)
-        best = np.where(h, ts, best)
-        ids[h] = i
-        nw[h] = (oc + dw[h] * ts[h, None]) / radius
-        objects.append({"pass_index": i, "shape": "uv_sphere", "material": _material(*mat)})
-    has = np.isfinite(best)
-    normals = (nw @ r.T).astype(np.float32)  # camera frame
-    normals[~has] = [0.0, 0.0, -1.0]
-    return {
-        "depth": np.where(has, best * d[..., 2], 0.0).astype(np.float32),
-        "normals": normals, "mask": ids, "color": np.full(k.shape + (3,), 110, np.uint8),
-        "camera": {"intrinsics": k.to_dict(), "world_to_camera": m.tolist()},
-        "scene": {"seed": seed, "index": index, "camera": {"preset": preset_name, "intrinsics": k.to_dict()},
-                  "table": {"z": 0.0, "size_m": list(table_size), "rotation_deg": 0.0, "material": _material(*table)},
-                  "objects": objects},
-    }
 
 
 def wall_sample(k: Intrinsics, depth: np.ndarray, preset_name="custom", seed=1) -> dict:
@@ -268,7 +209,7 @@ def test_left_right_occlusion_leaves_a_hole_left_of_a_box():
 
 def test_grazing_dropout_rises_with_the_angle():
     k = custom(160, 120, 60.0)
-    s = analytic_sample(k, (0.0, -0.2, 0.12), (0.0, 0.6, 0.0), table_size=(20.0, 20.0))
+    s = spheres_on_table(k, (0.0, -0.2, 0.12), (0.0, 0.6, 0.0), table_size=(20.0, 20.0))
     out, layers = simulate_rules_layers(s)
     angle = _view_angle_deg(s)
     table = (s["depth"] > 0) & (np.arange(k.width)[None, :] > 40)  # right of the left band
@@ -309,7 +250,7 @@ def test_virtual_depth_of_a_vertical_mirror_is_the_table_seen_through_it():
     # A vertical mirror reflects the table z = 0 onto itself: the virtual point is where the
     # straight ray would meet the table beyond the mirror.
     k = Intrinsics(40, 30, 40.0, 40.0, 19.5, 14.5)
-    m = _look_at((0.0, -0.4, 0.25), (0.0, 0.0, 0.1))
+    m = look_at((0.0, -0.4, 0.25), (0.0, 0.0, 0.1))
     plane = (m[:3, 2], float(m[:3, 2] @ m[:3, 3]), m, {"z": 0.0, "size_m": [1e3, 1e3], "rotation_deg": 0.0})
     r, t = m[:3, :3], m[:3, 3]
     rays = k.rays().reshape(-1, 3)
@@ -334,8 +275,8 @@ def test_virtual_depth_of_a_vertical_mirror_is_the_table_seen_through_it():
 def test_mirror_sphere_on_the_table():
     k = custom(120, 90, 40.0)
     sphere = ((0.0, 0.0, 0.05), 0.05, (1.0, 0.02))
-    s = analytic_sample(k, (0.0, -0.35, 0.3), (0.0, 0.0, 0.04), spheres=[sphere])
-    matte = analytic_sample(k, (0.0, -0.35, 0.3), (0.0, 0.0, 0.04), spheres=[(sphere[0], sphere[1], (0.0, 0.9))])
+    s = spheres_on_table(k, (0.0, -0.35, 0.3), (0.0, 0.0, 0.04), spheres=[sphere])
+    matte = spheres_on_table(k, (0.0, -0.35, 0.3), (0.0, 0.0, 0.04), spheres=[(sphere[0], sphere[1], (0.0, 0.9))])
     obj = s["mask"] == 1
     out, layers = simulate_rules_layers(s)
     gt = s["depth"]
@@ -355,7 +296,7 @@ def test_mirror_sphere_on_the_table():
 
 def test_glossy_highlights_drop_out_in_patches_and_blown_out_images_do_not():
     k = custom(120, 90, 40.0)
-    s = analytic_sample(k, (0.0, -0.35, 0.3), (0.0, 0.0, 0.04), spheres=[((0.0, 0.0, 0.05), 0.05, (0.0, 0.05))])
+    s = spheres_on_table(k, (0.0, -0.35, 0.3), (0.0, 0.0, 0.04), spheres=[((0.0, 0.0, 0.05), 0.05, (0.0, 0.05))])
     obj = s["mask"] == 1
     highlight = np.zeros(k.shape, bool)
     ys, xs = np.nonzero(obj)
