@@ -95,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
     if args.keep_ir and args.level != "stereo":
         raise InputError("--keep-ir needs --level stereo (only the stereo level renders IR images)")
     folders = sample_folders(args.data)
-    todo = [f for f in folders if args.force or not (f / "raw_depth.png").exists()]
+    from specdepth.scene.sample import missing_files
+
+    todo = [f for f in folders if args.force or missing_files(f, ("raw_depth",))]
     simulate = _stereo_backend() if args.level == "stereo" else _simulate_rules
     console.print(f"{args.level} level: {len(folders)} sample(s) in [bold]{args.data}[/bold], "
                   f"{len(folders) - len(todo)} already simulated, {len(todo)} to do")

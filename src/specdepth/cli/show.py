@@ -55,11 +55,12 @@ def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]
     of one sample folder."""
     import numpy as np
 
-    from specdepth.io import normals_to_rgb, read_depth
-    from specdepth.scene.sample import read_sample
+    from specdepth.io import normals_to_rgb
+    from specdepth.scene.sample import GROUND_TRUTH, missing_files, read_sample
     from specdepth.viz import colorize_depth, depth_range
 
-    s = read_sample(folder)
+    has_raw = raw and not missing_files(folder, ("raw_depth",))
+    s = read_sample(folder, GROUND_TRUTH + (("raw_depth",) if has_raw else ()))
     near, far = depth_range(s["depth"])
     panels = [s["color"], colorize_depth(s["depth"], near, far),
               normals_to_rgb(s["normals"]),
@@ -67,17 +68,16 @@ def load_panels(folder: Path, raw: bool = False) -> tuple[list[np.ndarray], str]
               _mask_rgb(s["mask"]),
               np.array(CLASS_RGB, np.uint8)[np.minimum(s["material_class"], len(CLASS_RGB) - 1)]]
     if raw:
-        path = folder / "raw_depth.png"
-        raw_depth = read_depth(path) if path.exists() else np.zeros_like(s["depth"])
-        panels.append(colorize_depth(raw_depth, near, far))
+        panels.append(colorize_depth(s["raw_depth"] if has_raw else np.zeros_like(s["depth"]), near, far))
     return panels, f"{near:.2f}-{far:.2f} m"
 
 
 def contact_sheet(dataset: Path, indices: list[int], path: Path) -> None:
     from specdepth.scene.dataset import sample_dir
+    from specdepth.scene.sample import missing_files
     from specdepth.viz.figures import plt, save_figure
 
-    raw = any((sample_dir(dataset, i) / "raw_depth.png").exists() for i in indices)
+    raw = any(not missing_files(sample_dir(dataset, i), ("raw_depth",)) for i in indices)
     columns = COLUMNS + (("D435 raw",) if raw else ())
     rows = [(i, *load_panels(sample_dir(dataset, i), raw)) for i in indices]
     h, w = rows[0][1][0].shape[:2]
