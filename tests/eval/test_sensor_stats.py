@@ -207,6 +207,14 @@ def _fake_sample(folder, k, materials):
     return folder, truth, mask
 
 
+def _run_benchmark_on_fake(sim, tmp_path, capsys) -> tuple[str, dict]:
+    """benchmarks/sensor_calibration.py on the dataset ``sim`` (no real data): (what it printed,
+    its JSON result for that dataset)."""
+    out = tmp_path / "out.json"
+    assert _load_benchmark().main(["--realdata", str(tmp_path / "none"), "--sim", f"{sim}:fake", "--json", str(out)]) == 0
+    return capsys.readouterr().out, json.loads(out.read_text())["datasets"]["sim fake"]
+
+
 def test_benchmark_sim_column(tmp_path, capsys):
     """A fake simulated dataset (truth + 5 % dropout + noise, made here): shiny objects from
     scene.json, a sample without raw_depth.png skipped with a note, missing real data noted."""
@@ -221,13 +229,10 @@ def test_benchmark_sim_column(tmp_path, capsys):
             raw[rng.random(truth.shape) < 0.05] = 0
             raw[30:40, 30:35] = 0  # half the shiny object missing
             write_depth_png(folder / "raw_depth.png", raw)
-    out = tmp_path / "out.json"
-    bench = _load_benchmark()
-    assert bench.main(["--realdata", str(tmp_path / "none"), "--sim", f"{sim}:fake", "--json", str(out)]) == 0
-    printed = capsys.readouterr().out
+    printed, result = _run_benchmark_on_fake(sim, tmp_path, capsys)
     assert "| statistic | sim fake |" in printed and "1 of 3 samples have no raw_depth.png" in printed
     assert "cleargrasp_d435 (real, transparent glass): skipped" in printed
-    agg = json.loads(out.read_text())["datasets"]["sim fake"]["aggregate"]
+    agg = result["aggregate"]
     assert agg["frames"] == 2
     assert agg["errors"]["shiny"]["count_truth"] == 200  # object 2 only, in 2 frames
     assert agg["errors"]["shiny"]["pct_missing"] == pytest.approx(50.0, abs=5.0)
@@ -250,13 +255,10 @@ def test_benchmark_transparent_and_matte_rows(tmp_path, capsys):
         if i == 0:
             classes = np.select([mask == 1, mask == 2], [1, 3], 0).astype(np.uint8)  # diffuse, transparent
             cv2.imwrite(str(folder / "material_class.png"), classes)
-    out = tmp_path / "out.json"
-    bench = _load_benchmark()
-    assert bench.main(["--realdata", str(tmp_path / "none"), "--sim", f"{sim}:fake", "--json", str(out)]) == 0
-    printed = capsys.readouterr().out
+    printed, result = _run_benchmark_on_fake(sim, tmp_path, capsys)
     assert "| transparent: valid % | 50.0 |" in printed and "| transparent: % of wrong too far | 100 |" in printed
     assert "| matte objects: valid % | 100.0 |" in printed
-    frames = json.loads(out.read_text())["datasets"]["sim fake"]["frames"]
+    frames = result["frames"]
     for f in frames:  # the same with and without material_class.png
         glass, matte = f["regions"]["transparent"], f["regions"]["matte"]
         assert glass["count_truth"] == 100 and glass["valid_fraction"] == pytest.approx(0.5)

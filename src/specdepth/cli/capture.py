@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from specdepth.cli.complete import add_correction_options
-from specdepth.cli.options import deprecated, require_extra
+from specdepth.cli.options import deprecated
+from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
 FRAME_FILES = ("color.png", "depth_raw.png", "intrinsics.json")

@@ -9,7 +9,8 @@ from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from specdepth.cli.options import deprecated, require_extra
+from specdepth.cli.options import deprecated
+from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
 if TYPE_CHECKING:

@@ -19,7 +19,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from specdepth.cli.options import at_least, deprecated, require_extra, resolution
+from specdepth.cli.options import at_least, deprecated, resolution
+from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
 

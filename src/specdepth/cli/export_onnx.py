@@ -20,18 +20,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from specdepth.cli.options import require_extra
+    from specdepth.extras import require_extra
 
     require_extra("train", "specdepth export-onnx")
     from specdepth.cli.console import console, stage
     from specdepth.nets.card import read_card
-    from specdepth.nets.export import export_onnx
+    from specdepth.nets.export import export_material_onnx, export_onnx
 
     out = args.output or args.weights.with_suffix(".onnx")
-    if read_card(args.weights)["model"].get("task") == "material":
-        from specdepth.nets.export import export_material_onnx as export_onnx  # noqa: F811
+    export = export_material_onnx if read_card(args.weights)["model"].get("task") == "material" else export_onnx
     with stage(f"exporting {args.weights.name} to ONNX"):
-        entry = export_onnx(args.weights, out, args.opset)
+        entry = export(args.weights, out, args.opset)
     console.print(f"ONNX: [bold]{out}[/bold] (opset {entry['opset']}, max |ONNX - PyTorch| "
                   f"{entry['max_abs_diff_vs_torch']:.2g}); model card {out.with_suffix('.json')}")
     return 0

@@ -19,7 +19,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from specdepth.cli.options import deprecated_positional, require_extra, required, resolution
+from specdepth.cli.options import deprecated_positional, required, resolution
+from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
 if TYPE_CHECKING:

@@ -12,7 +12,8 @@ import argparse
 import time
 from pathlib import Path
 
-from specdepth.cli.options import deprecated, require_extra, required
+from specdepth.cli.options import deprecated, required
+from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
 SHAPE_CHOICES = ("auto", "uv_sphere", "cube", "cylinder", "cone", "torus", "monkey", "rounded_box", "tube",

@@ -17,7 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from specdepth.cli.options import deprecated, require_extra, required
+from specdepth.cli.options import deprecated, required
+from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
 _SAMPLE_RE = re.compile(r"^\d{6}$")

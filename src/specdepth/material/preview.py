@@ -31,11 +31,9 @@ FOV_DEG = 30.0
 
 
 def require_blender() -> None:
-    import importlib.util
+    from specdepth.extras import require_extra
 
-    if importlib.util.find_spec("bpy") is None:
-        raise InputError("the preview render needs Blender as a Python module: pip install 'specdepth[render]' "
-                         "(or pass --no-preview)")
+    require_extra("render", "the preview render", instead="pass --no-preview")
 
 
 def _shape_params(shape: str) -> dict:

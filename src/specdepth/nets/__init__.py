@@ -41,18 +41,7 @@ def __getattr__(name: str):
 
 
 def require_torch(what: str = "this") -> None:
-    """Raise InputError naming the extra when torch / segmentation_models_pytorch are missing."""
-    import importlib.util
+    """Raise InputError naming the ``[train]`` extra when torch / segmentation_models_pytorch are missing."""
+    from specdepth.extras import require_extra
 
-    from specdepth.errors import InputError
-
-    def absent(name: str) -> bool:
-        try:
-            return importlib.util.find_spec(name) is None
-        except (ImportError, ValueError):
-            return True
-
-    missing = [m for m in ("torch", "segmentation_models_pytorch") if absent(m)]
-    if missing:
-        raise InputError(f"{what} needs PyTorch and segmentation-models-pytorch ({', '.join(missing)} not installed); "
-                         "install the extra: pip install 'specdepth[train]'")
+    require_extra("train", what)

@@ -86,10 +86,6 @@ class Predictor:
                 out[name] = np.ascontiguousarray(v, dtype=np.float32)
         return out
 
-    def postprocess(self, raw: dict[str, np.ndarray], pads) -> Prediction:
-        out = self.postprocess_all(raw, pads)
-        return Prediction(out.get("normals"), out.get("boundary"))
-
     def predict_all(self, color: np.ndarray, raw_depth: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Every output of the network by name (see the module docstring) for one uint8 (H, W, 3)
         RGB image of any size (and, for RGB-D networks, its raw depth in metres)."""
