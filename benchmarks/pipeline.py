@@ -103,7 +103,8 @@ def main() -> None:
         for size in parse_sizes(args.sizes):
             cases = [time_case(predictor, resized(f, size), args.repeats) for f in frames]
             med = {k: statistics.median(c[k] for c in cases) for k in cases[0]}
-            net_size = predictor.predict(resized(frames[0], size)[0], resized(frames[0], size)[2]).network_size
+            color, depth, intrinsics = resized(frames[0], size)
+            net_size = predictor.predict(color, intrinsics, depth).network_size
             rows.append((backend, size, net_size, med))
     print(f"\nPipeline latency, median over {len(frames)} frame(s) x {args.repeats} repeats, "
           f"{args.threads} threads (seconds)\n")

@@ -29,7 +29,7 @@ class TrueGuidance:
         self.frames = frames
         self.calls = 0
 
-    def __call__(self, color, intrinsics):
+    def __call__(self, color, intrinsics, raw_depth):
         self.calls += 1
         frame = next(f for f in self.frames.values() if f.color is color or np.array_equal(f.color, color))
         return Guidance(frame.true_normals, frame.true_boundaries, (intrinsics.width, intrinsics.height), 0.0)

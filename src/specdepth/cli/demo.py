@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                                        report, truth=frame.truth, source=DEMO_DATA / frame.name, quiet=True)
             completed = read_depth(frame_out / "depth_completed.npy")
             # The same predicted guidance for the Zhang & Funkhouser row: only the removal differs.
-            guidance = predictor.predict(frame.color, frame.intrinsics)
+            guidance = predictor.predict(frame.color, frame.intrinsics, frame.raw)
             zf = correct_depth(frame.raw, guidance.normals, guidance.boundaries, frame.intrinsics,
                                CorrectionConfig(cleanup=None)).completed
             maps = {"raw": frame.raw, "telea": telea_fill(frame.raw), "zhang_funkhouser": zf, "completed": completed}

@@ -72,7 +72,8 @@ METHODS = (
 METHOD_KEYS = tuple(m.key for m in METHODS)
 BASELINES = ("raw", "telea", "nearest", "joint_bilateral", "zhang_funkhouser")
 
-GuideFn = Callable[[np.ndarray, Intrinsics], Guidance]
+#: (color uint8 (H, W, 3), intrinsics, raw depth float32 (H, W) metres) -> Guidance
+GuideFn = Callable[[np.ndarray, Intrinsics, np.ndarray], Guidance]
 
 
 def pipeline_variants(base: CorrectionConfig) -> dict[str, tuple[CorrectionConfig, str]]:
@@ -144,7 +145,7 @@ class Evaluator:
         at a size pays for compilation (numba) and solver set-up that a running system pays once."""
         if frame.raw.shape in self._warm:
             return
-        guidance = self.guide(frame.color, frame.intrinsics)
+        guidance = self.guide(frame.color, frame.intrinsics, frame.raw)
         correct_depth(frame.raw, guidance.normals, guidance.boundaries, frame.intrinsics, self.config)
         self._warm.add(frame.raw.shape)
 
@@ -171,7 +172,7 @@ class Evaluator:
             maps[key] = fill()
             timings[key] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        guidance = self.guide(frame.color, frame.intrinsics)
+        guidance = self.guide(frame.color, frame.intrinsics, frame.raw)
         timings["networks"] = time.perf_counter() - t0
         sources = {"predicted": (guidance.normals, guidance.boundaries),
                    "true": (frame.true_normals, frame.true_boundaries),

@@ -104,7 +104,7 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     if normals is None or boundaries is None:
         if predictor is None:
             raise ValueError("correct_frame needs a predictor unless both normals and boundaries are given")
-        guidance = predictor.predict(color, intrinsics)
+        guidance = predictor.predict(color, intrinsics, depth)
         normals = guidance.normals if normals is None else normals
         boundaries = guidance.boundaries if boundaries is None else boundaries
         networks = {**predictor.describe(), "network_size": list(guidance.network_size)}

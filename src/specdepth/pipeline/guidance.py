@@ -1,4 +1,5 @@
-"""The networks' stage: colour image -> surface normals and boundary probability at the depth's size.
+"""The networks' stage: colour image (and, for RGB-D networks, the raw depth) -> surface normals,
+boundary probability and the networks' extra maps, at the depth's size.
 
 The shipped networks learned at one image scale: the training camera's focal length in pixels
 (``training.data.settings.camera.fx`` of the model card, 177.8 px at 128²). A D435 colour image at
@@ -12,7 +13,7 @@ size, and runs on 0.58² = 1/3 of the pixels. The maps are resized back to the d
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -38,12 +39,16 @@ MAX_UPSCALE = 2.0
 class Guidance:
     """normals: float32 (H, W, 3) unit, OpenCV camera frame, towards the camera; boundaries:
     float32 (H, W) probability (1 = boundary); both at the depth's size. ``network_size`` is the
-    (width, height) the network ran at; ``seconds`` the wall time of resize + network + resize."""
+    (width, height) the network ran at; ``seconds`` the wall time of resize + network + resize.
+    ``extras``: the network's other heads at the depth's size, float32 (H, W) each —
+    ``confidence`` (κ >= 0), ``reliability`` (probability that the raw depth is missing or
+    wrong), ``transparent`` (probability) — for the heads the network has."""
 
     normals: np.ndarray
     boundaries: np.ndarray
     network_size: tuple[int, int]
     seconds: float
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def training_focal_px(card: dict) -> float | None:
@@ -116,21 +121,34 @@ class GuidancePredictor:
     def name(self) -> str:
         return self.predictor.card.get("name", self.weights.stem)
 
-    def predict(self, color: np.ndarray, intrinsics: Intrinsics) -> Guidance:
-        """color: uint8 (H, W, 3) RGB aligned with the depth; intrinsics: of that (H, W)."""
+    @property
+    def needs_depth(self) -> bool:
+        """True for RGB-D networks (model card input layout "rgbd"): :meth:`predict` needs the raw depth."""
+        return self.predictor.layout == "rgbd"
+
+    def predict(self, color: np.ndarray, intrinsics: Intrinsics, raw_depth: np.ndarray | None = None) -> Guidance:
+        """color: uint8 (H, W, 3) RGB aligned with the depth; intrinsics: of that (H, W);
+        raw_depth: float32 (H, W) metres, 0 = none (needed by RGB-D networks, ignored by RGB ones)."""
         start = time.perf_counter()
         h, w = color.shape[:2]
         factor = network_scale(intrinsics, self.predictor.card, self.scale)
         size = (max(1, round(w * factor)), max(1, round(h * factor)))
-        prediction = self.predictor.predict(np.ascontiguousarray(_resize(color, size)))
-        normals = _resize(prediction.normals, (w, h))
+        depth_in = None
+        if self.needs_depth:
+            if raw_depth is None:
+                raise InputError(f"{self.weights}: an RGB-D network needs the raw depth beside the colour")
+            # nearest neighbour: averaging would invent depths between a surface and a hole
+            depth_in = cv2.resize(np.asarray(raw_depth, dtype=np.float32), size, interpolation=cv2.INTER_NEAREST)
+        out = self.predictor.predict_all(np.ascontiguousarray(_resize(color, size)), depth_in)
+        normals = _resize(out.pop("normals"), (w, h))
         normals = normals / np.maximum(np.linalg.norm(normals, axis=2, keepdims=True), 1e-12)
-        boundaries = np.clip(_resize(prediction.boundary, (w, h)), 0.0, 1.0)
+        boundaries = np.clip(_resize(out.pop("boundary"), (w, h)), 0.0, 1.0)
+        extras = {name: _resize(value, (w, h)).astype(np.float32) for name, value in out.items()}
         return Guidance(normals=normals.astype(np.float32), boundaries=boundaries.astype(np.float32),
-                        network_size=size, seconds=time.perf_counter() - start)
+                        network_size=size, seconds=time.perf_counter() - start, extras=extras)
 
     def describe(self) -> dict:
         """What the report records about the networks."""
         return {"weights": str(self.weights), "name": self.name, "backend": self.predictor.backend,
-                "sha256": self.predictor.card.get("sha256"), "scale": self.scale,
+                "sha256": self.predictor.card.get("sha256"), "scale": self.scale, "input_layout": self.predictor.layout,
                 "training_fx_px": training_focal_px(self.predictor.card)}
