@@ -32,6 +32,7 @@ SLOW = {
     "cli/test_bag_capture.py::test_bag_all_frames_and_warmup",
     "cli/test_bag_capture.py::test_capture_through_the_camera_pipeline_then_batch",
     "cli/test_bag_capture.py::test_real_d435_bag",
+    "nets/test_train_network_script.py::test_train_eval_export_then_a_rerun_redoes_nothing",
 }
 
 
