@@ -13,7 +13,7 @@ them), through the real weights files (.safetensors + model card, and the export
 - ``two nets``: a normals network and a boundaries network, one after the other.
 
 Backends: PyTorch float32 eager, PyTorch bf16 autocast + channels_last, ONNX Runtime float32
-(opset 18). Times are the median of --repeats calls after 2 warm-up calls, milliseconds, with
+(opset 18), and ONNX Runtime on the float16-weights graph (``export-onnx --fp16``: computes in float32). Times are the median of --repeats calls after 2 warm-up calls, milliseconds, with
 --threads intra-op threads, and the median CPU time of the process (with --threads 1 on a busy
 machine the better estimate of the time the call takes alone). Target (issue 5): both maps within 120 ms at 424x240 on 2 cores.
 
@@ -40,7 +40,7 @@ import numpy as np
 ENCODERS = ("resnet18", "resnet34", "mobilenet_v2", "efficientnet-b0")
 VARIANTS = {"joint": [("joint", "shared")], "joint-sep": [("joint", "separate")],
             "two nets": [("normals", "shared"), ("boundaries", "shared")]}
-BACKENDS = ("torch fp32", "torch bf16+cl", "onnxruntime")
+BACKENDS = ("torch fp32", "torch bf16+cl", "onnxruntime", "onnxruntime fp16")
 TARGET_MS = 120.0
 
 
@@ -88,13 +88,13 @@ def inference_rows(encoders, size, threads: int, repeats: int, variants=tuple(VA
                 paths = [_weights(folder, task, encoder, dec) for task, dec in nets]
                 row = {"encoder": encoder, "variant": variant}
                 for backend in BACKENDS:
-                    if backend == "onnxruntime":
-                        onnx_paths = []
-                        for p in paths:
+                    if backend.startswith("onnxruntime"):
+                        half = backend.endswith("fp16")
+                        onnx_paths = [p.with_name(p.stem + ("-fp16" if half else "") + ".onnx") for p in paths]
+                        for p, out in zip(paths, onnx_paths):
                             with warnings.catch_warnings():
                                 warnings.simplefilter("ignore")
-                                export_onnx(p, p.with_suffix(".onnx"))
-                            onnx_paths.append(p.with_suffix(".onnx"))
+                                export_onnx(p, out, half=half)
                         predictors = [load_predictor(p, threads=threads) for p in onnx_paths]
                     else:
                         predictors = [load_predictor(p, bf16=backend.endswith("+cl"), threads=threads) for p in paths]
@@ -157,7 +157,7 @@ def markdown(rows: list[dict], size, threads: int, load: tuple[str, str]) -> str
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         best = min(r[b] for b in BACKENDS)
-        ok = [b.split()[-1] if b != "onnxruntime" else "ort" for b in BACKENDS if r[b] <= TARGET_MS]
+        ok = [b.replace("onnxruntime", "ort").replace("torch ", "") for b in BACKENDS if r[b] <= TARGET_MS]
         lines.append(f"| {r['encoder']} | {r['variant']} | " + " | ".join(f"{r[b]:.0f} ({r[b + ' cpu']:.0f})" for b in BACKENDS)
                      + f" | {'yes (' + ', '.join(ok) + ')' if ok else 'NO (best ' + f'{best:.0f})'} |")
     return "\n".join(lines)

@@ -13,6 +13,7 @@ import pytest
 from specdepth.io.intrinsics import save_intrinsics
 from specdepth.cli.main import main
 from specdepth.io import read_color, read_depth, write_color
+from specdepth.pipeline import DEFAULT_WEIGHTS
 from specdepth.pipeline.outputs import OUTPUT_FILES
 from specdepth.scene.analytic import make_tabletop_scene
 
@@ -56,7 +57,7 @@ def test_bag_frame_is_corrected_with_predicted_guidance(tmp_path, bag, scene):
     assert report["inputs"]["frame"] == 1
     assert report["depth_scale_m_per_unit"] == 0.0001  # from the file, not the PNG default
     assert report["intrinsics"]["fx"] == pytest.approx(scene.intrinsics.fx, rel=1e-6)
-    assert report["networks"]["name"] == "joint-unet-resnet18"
+    assert report["networks"]["name"] == DEFAULT_WEIGHTS.stem
     assert set(report["timings"]) >= {"networks", "removal", "optimisation", "total"}
     assert report["timings"]["total"] >= report["timings"]["optimisation"] > 0
     completed = read_depth(out / "depth_completed.npy")
@@ -178,8 +179,6 @@ def test_mixed_inputs_and_missing_frames_folder(tmp_path, bag, capfd):
 
 def test_weights_with_a_wrong_hash_are_refused(tmp_path, bag, capfd):
     import shutil
-
-    from specdepth.pipeline import DEFAULT_WEIGHTS
 
     weights = tmp_path / DEFAULT_WEIGHTS.name
     shutil.copy(DEFAULT_WEIGHTS, weights)

@@ -10,6 +10,7 @@ import pytest
 from specdepth.cli.main import main
 from specdepth.eval.datasets import write_analytic_sample
 from specdepth.eval.runner import METHOD_KEYS
+from specdepth.pipeline import DEFAULT_WEIGHTS
 from specdepth.scene.analytic import make_tabletop_scene
 
 WIDTH, HEIGHT, SEED = 212, 120, 79  # every object keeps some depth through the oracle's removal
@@ -35,7 +36,7 @@ def test_evaluate_runs_and_resumes(tmp_path, dataset, capfd):
     metrics = json.loads((out / "metrics.json").read_text())
     ds = metrics["datasets"]["tiny"]
     assert ds["frames"] == 1 and set(ds["metrics"]) == set(METHOD_KEYS)
-    assert metrics["settings"]["guidance"]["name"] == "joint-unet-resnet18"
+    assert metrics["settings"]["guidance"]["name"] == DEFAULT_WEIGHTS.stem
     scene = make_tabletop_scene(WIDTH, HEIGHT, SEED)
     has_truth = scene.depth > 0
     assert ds["metrics"]["raw"]["all"]["coverage"] == pytest.approx((scene.raw_depth[has_truth] > 0).mean(), abs=1e-5)

@@ -16,6 +16,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     e.add_argument("-o", "--output", type=Path, default=None, metavar="OUT",
                    help="the .onnx file (default: beside the weights, same name)")
     e.add_argument("--opset", type=int, default=18, help="ONNX opset (default 18)")
+    e.add_argument("--fp16", action="store_true",
+                   help="store the weights as float16, each cast back to float32 in the graph: half the file size, "
+                        "the same float32 arithmetic and speed under ONNX Runtime (default: float32 weights)")
     e.set_defaults(run=run)
 
 
@@ -24,13 +27,11 @@ def run(args: argparse.Namespace) -> int:
 
     require_extra("train", "specdepth export-onnx")
     from specdepth.cli.console import console, stage
-    from specdepth.nets.card import read_card
-    from specdepth.nets.export import export_material_onnx, export_onnx
+    from specdepth.nets.export import export_onnx
 
     out = args.output or args.weights.with_suffix(".onnx")
-    export = export_material_onnx if read_card(args.weights)["model"].get("task") == "material" else export_onnx
     with stage(f"exporting {args.weights.name} to ONNX"):
-        entry = export(args.weights, out, args.opset)
-    console.print(f"ONNX: [bold]{out}[/bold] (opset {entry['opset']}, max |ONNX - PyTorch| "
+        entry = export_onnx(args.weights, out, args.opset, half=args.fp16)
+    console.print(f"ONNX: [bold]{out}[/bold] (opset {entry['opset']}, {entry['precision']} weights, max |ONNX - PyTorch| "
                   f"{entry['max_abs_diff_vs_torch']:.2g}); model card {out.with_suffix('.json')}")
     return 0

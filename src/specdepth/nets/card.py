@@ -11,7 +11,8 @@
      "training": {"data": {path, samples, generator_version, settings}, "val", "stage2", "epochs",
                   "epoch_selected", "seconds", "device"}, "metrics": {validation, selected epoch},
      "created": "<UTC time>", "versions": {"specdepth", "torch", "smp"}, "file": "<name>.safetensors",
-     "dtype": "float16", "sha256": "<hex>", "onnx": {"file", "sha256", "opset", "max_abs_diff_vs_torch"}}
+     "dtype": "float16", "sha256": "<hex>", "onnx": {"file", "sha256", "opset", "precision": "fp32" | "fp16",
+              "max_abs_diff_vs_torch", "input", "outputs"}}
 
 Torch-free: :func:`specdepth.nets.models.save_weights` and ``load_weights`` write and read the
 weights, refusing those whose SHA-256 differs from the card's (a file swapped or damaged).

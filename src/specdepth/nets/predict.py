@@ -242,8 +242,8 @@ def check_layout(path: str | Path, card: dict, layout: str) -> None:
                          f"is given; use weights trained with --input-layout {layout}")
 
 
-def export_onnx(weights: str | Path, out: str | Path, opset: int = 18) -> dict:
+def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, half: bool = False) -> dict:
     """Export ``weights`` (.safetensors) to ``out`` (.onnx); see :func:`specdepth.nets.export.export_onnx`."""
     from specdepth.nets.export import export_onnx as _export
 
-    return _export(weights, out, opset)
+    return _export(weights, out, opset, half=half)
