@@ -24,7 +24,7 @@
 #   TRAIN_ARGS="..."    further `specdepth train joint` flags
 #   CLEARGRASP=DIR      real ClearGrasp D435 frames to score as well (optional)
 #   STEPS=...           which of generate,train,eval,export to run (all)
-#   ONNX_ARGS="..."     further `specdepth export-onnx` flags
+#   ONNX_ARGS="..."     `specdepth export-onnx` flags (--fp16: float16 weights, half the file)
 #   SPECDEPTH=CMD       the specdepth command (specdepth)
 #
 # The GPU recipe (one H100, 16 cores) is scripts/train_network_gpu.sh: the same steps, more data.
@@ -59,7 +59,7 @@ TRAIN_ARGS=${TRAIN_ARGS:-}
 CLEARGRASP=${CLEARGRASP:-}
 STEPS=${STEPS:-generate,train,eval,export}
 SPECDEPTH=${SPECDEPTH:-specdepth}
-ONNX_ARGS=${ONNX_ARGS:-}
+ONNX_ARGS=${ONNX_ARGS---fp16}
 
 RUN="$WORK/$NAME"
 WEIGHTS="$RUN/joint-unet-$ENCODER.safetensors"

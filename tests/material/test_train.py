@@ -126,3 +126,35 @@ def test_onnx_export_matches_and_needs_no_torch(material_run, material_data, tmp
             f"v = p.predict(np.full((40, 40, 3), 90, np.uint8), m); assert 'torch' not in sys.modules, 'torch'; print(len(v))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "5", done.stderr[-500:]
+
+
+def test_init_from_a_material_network(material_run, material_data, tmp_path, capsys):
+    """--init: the new run starts from the source's weights (its validation MSE before any step is
+    the source's), records them, and takes encoder / inputs / outputs from their card."""
+    from specdepth.cli.main import main
+    from specdepth.nets.material import MaterialDataset, find_material_samples
+    from specdepth.nets.material_train import MaterialTrainConfig, predict_dataset, resolve_config
+    from specdepth.nets.models import load_weights
+
+    from .conftest import tiny_material_config
+
+    init = {"file": material_run["weights"]}
+    config = resolve_config(tiny_material_config(material_data, tmp_path / "a", init=init, seed=9), resume=False)
+    source, card = load_weights(material_run["weights"])
+    assert config.mean == card["input"]["mean"] and len(config.init["sha256"]) == 64
+    from specdepth.nets.material_train import initial_model
+
+    model = initial_model(config)
+    loader = torch.utils.data.DataLoader(MaterialDataset(find_material_samples(material_data["val"]), 6, source.outputs,
+                                                         config.mean, config.std, 64), batch_size=4)
+    assert np.array_equal(predict_dataset(model, loader)[0], predict_dataset(source, loader)[0])
+    run = tmp_path / "cli"
+    assert main(["train", "material", "--data", str(material_data["train"]), "--init", material_run["weights"],
+                 "--resolution", "64", "--epochs", "1", "--batch", "4", "--threads", "1", "--no-progress",
+                 "-o", str(run)]) == 0
+    saved = MaterialTrainConfig.load(run / "config.json")
+    assert (saved.encoder, saved.inputs, saved.outputs) == ("resnet10t", 6, 5) and saved.init == config.init
+    assert json.loads((run / "material-resnet10t-6ch-5out.json").read_text())["init"] == config.init
+    assert main(["train", "material", "--data", str(material_data["train"]), "--init", material_run["weights"],
+                 "--inputs", "3", "-o", str(tmp_path / "bad")]) == 2
+    assert "pass --inputs 6" in capsys.readouterr().err

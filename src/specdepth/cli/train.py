@@ -50,6 +50,12 @@ def _add_common(p: argparse.ArgumentParser, epochs: str, lr: str, name: str) -> 
                    help="start the encoder from ImageNet weights: encoders timm-/tu-tf_efficientnet_lite0..2 (timm's "
                         "tf_efficientnet_lite0..2 for material), weights from the [train] extra "
                         "(default: from scratch)")
+    p.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
+                   help="start a new run from the weights of an earlier network (<name>.safetensors with its model "
+                        "card, e.g. a shipped one) instead of from scratch: own run folder, seeds and data; the input "
+                        "normalisation comes from its card, and the options must build its network (task, encoder, "
+                        "architecture, heads, input layout; material: encoder, inputs and outputs default to its "
+                        "card's). Not with --pretrained (an error) nor --resume")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or per-epoch lines")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="RUN_DIR", help="run folder")
 
@@ -191,7 +197,8 @@ def run_maps(args: argparse.Namespace) -> int:
         select=args.select,
         boundary_weight=getattr(args, "boundary_weight", TrainConfig.boundary_weight),
         stage2_data=str(args.stage2_data) if args.stage2_data else None, stage2_epochs=args.stage2_epochs,
-        stage2_lr=args.stage2_lr, max_samples=args.count, name=args.name, progress=not args.no_progress, **given)
+        stage2_lr=args.stage2_lr, max_samples=args.count, name=args.name, progress=not args.no_progress,
+        init=_init(args), **given)
     _check_encoder(args.encoder)
     _report(train(config, resume=args.resume))
     return 0
@@ -203,6 +210,14 @@ def run_material(args: argparse.Namespace) -> int:
 
     given = {"encoder": args.encoder, "inputs": args.inputs, "outputs": args.outputs, "epochs": args.epochs,
              "lr": args.lr, "lr_patience": args.lr_patience}
+    if args.init is not None:  # the network of the --init weights, where no option says otherwise
+        from specdepth.nets.card import read_card
+
+        model = read_card(args.init)["model"]
+        if model.get("task") == "material":
+            defaults = {"encoder": model.get("encoder"), "inputs": model.get("in_channels"),
+                        "outputs": len(model.get("outputs", ())) or None}
+            given |= {k: v for k, v in defaults.items() if given[k] is None}
     if args.resolution is not None:
         w, h = resolution(args.resolution)
         if w != h:
@@ -211,10 +226,15 @@ def run_material(args: argparse.Namespace) -> int:
     config = MaterialTrainConfig(
         data=str(args.data) if args.data else "", output=str(args.output), val=str(args.val) if args.val else None,
         batch=args.batch, seed=args.seed, bf16=args.bf16, threads=args.threads, max_samples=args.count,
-        pretrained=args.pretrained, name=args.name, progress=not args.no_progress,
+        pretrained=args.pretrained, name=args.name, progress=not args.no_progress, init=_init(args),
         **{k: v for k, v in given.items() if v is not None})
     _report(train_material(config, resume=args.resume))
     return 0
+
+
+def _init(args: argparse.Namespace) -> dict | None:
+    """The config's ``init`` entry (its SHA-256 is filled in when the run starts)."""
+    return {"file": str(args.init)} if args.init is not None else None
 
 
 def _heads(allowed: tuple[str, ...]):

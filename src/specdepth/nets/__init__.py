@@ -9,7 +9,7 @@
 - ``card``: the weights format (``<name>.safetensors`` + ``<name>.json`` card with its SHA-256);
 - ``losses``, ``weighting`` (object-weighted pixels); ``samples`` (sample folders as numpy
   arrays, crops) and ``data`` (the torch Dataset); ``config``, ``train``, ``checkpoint``,
-  ``distributed`` (the training loop); ``predict`` (:func:`load_predictor`), ``export`` (ONNX),
+  ``distributed`` (the training loop), ``init_weights`` (a run started from earlier weights); ``predict`` (:func:`load_predictor`), ``export`` (ONNX),
   ``evaluate`` (metrics over a dataset), ``cpu`` (whether the CPU runs bfloat16 natively);
 - ``material``, ``material_train``, ``material_predict``, ``material_inputs``: the material network.
 """

@@ -11,6 +11,7 @@
      "training": {"data": {path, samples, generator_version, settings}, "val", "stage2", "epochs",
                   "epoch_selected", "seconds", "device"}, "metrics": {validation, selected epoch},
      "created": "<UTC time>", "versions": {"specdepth", "torch", "smp"}, "file": "<name>.safetensors",
+     "init": {"file", "sha256"} (weights the run started from: train --init) | null,
      "dtype": "float16", "sha256": "<hex>", "onnx": {"file", "sha256", "opset", "precision": "fp32" | "fp16",
               "max_abs_diff_vs_torch", "input", "outputs"}}
 

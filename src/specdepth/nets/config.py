@@ -22,6 +22,8 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 NORMALIZATIONS = ("dataset", "imagenet")
 CONFIG_FORMAT = "specdepth.nets.train-config/1"
+INIT_AND_PRETRAINED = ("--init and --pretrained: give one (--init starts from the weights of an earlier network, "
+                       "--pretrained the encoder from ImageNet's)")
 
 
 @dataclass
@@ -97,6 +99,7 @@ class TrainConfig(RunConfig):
     arch: str = "unet"
     encoder: str = "resnet18"
     pretrained: bool = False  # encoder from ImageNet weights (specdepth.nets.pretrained)
+    init: dict | None = None  # {"file", "sha256"}: start from these weights (specdepth.nets.init_weights)
     joint_decoder: str = "shared"
     decoder_channels: list[int] | int | None = None  # None: smp's defaults
     resolution: tuple[int, int] = (256, 256)  # training (width, height), multiples of the stride
@@ -213,7 +216,9 @@ class TrainConfig(RunConfig):
             problems.append("selecting the epoch by the object normals needs a normal head and --val DIR")
         if self.max_samples is not None and self.max_samples < 1:
             problems.append(f"max samples must be >= 1, got {self.max_samples}")
-        if self.pretrained:
+        if self.pretrained and self.init:
+            problems.append(INIT_AND_PRETRAINED)
+        elif self.pretrained:
             from specdepth.nets.pretrained import require_pretrained
 
             try:

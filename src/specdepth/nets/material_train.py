@@ -30,7 +30,7 @@ from specdepth.errors import InputError
 from specdepth.nets.material_inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS
 from specdepth.metrics.material import PARAMETERS, material_metrics
 from specdepth.nets.checkpoint import load_checkpoint, save_checkpoint
-from specdepth.nets.config import RunConfig
+from specdepth.nets.config import INIT_AND_PRETRAINED, RunConfig
 from specdepth.nets.material import (
     DEFAULT_MATERIAL_ENCODER,
     MATERIAL_OUTPUTS,
@@ -60,6 +60,7 @@ class MaterialTrainConfig(RunConfig):
     val: str | None = None
     encoder: str = DEFAULT_MATERIAL_ENCODER
     pretrained: bool = False  # encoder from ImageNet weights (specdepth.nets.pretrained)
+    init: dict | None = None  # {"file", "sha256"}: start from these weights (specdepth.nets.init_weights)
     inputs: int = 6  # 3: masked image; 6: masked + full crop
     outputs: int = 5  # 5: metallic, roughness, R, G, B; 4: roughness, R, G, B
     size: int = DEFAULT_SIZE  # square input side, pixels
@@ -107,6 +108,8 @@ class MaterialTrainConfig(RunConfig):
             from specdepth.nets.material import MATERIAL_ENCODERS
 
             problems.append(f"unknown timm encoder {self.encoder!r}; e.g. {', '.join(MATERIAL_ENCODERS)}")
+        elif self.pretrained and self.init:
+            problems.append(INIT_AND_PRETRAINED)
         elif self.pretrained:
             from specdepth.nets.pretrained import require_pretrained
 
@@ -134,6 +137,11 @@ def resolve_config(config: MaterialTrainConfig, resume: bool) -> MaterialTrainCo
     if saved is not None:
         return saved
     config.check()
+    if config.init:
+        from specdepth.nets.init_weights import read_init
+
+        config.init, card = read_init(config.init["file"])
+        config.mean, config.std = list(card["input"]["mean"]), list(card["input"]["std"])
     folders = find_material_samples(config.data, config.max_samples)
     config.train_samples = len(folders)
     config.val_samples = len(find_material_samples(config.val)) if config.val else None
@@ -171,10 +179,23 @@ def _card(config: MaterialTrainConfig, epoch: int, metrics: dict, seconds: float
                      "val": {"path": config.val, "samples": config.val_samples} if config.val else None,
                      "epochs": config.epochs, "epoch_selected": epoch, "seconds": round(seconds, 1), "device": "cpu"},
         "settings": config.to_dict(),
+        "init": config.init,
         "metrics": {"epoch": epoch, **metrics},
         "created": utc_now(),
         "versions": config.versions,
     }
+
+
+def initial_model(config: MaterialTrainConfig, resume: bool = False):
+    """The material network of the resolved ``config`` before its first step (seeded random,
+    ImageNet or ``init`` weights; random on ``resume``). InputError for --init weights of another network."""
+    model = build_material_model(config.encoder, config.inputs, config.outputs, seed=config.seed,
+                                 pretrained=config.pretrained and not resume)
+    if config.init and not resume:
+        from specdepth.nets.init_weights import load_init
+
+        load_init(model, config.init)
+    return model
 
 
 def train_material(config: MaterialTrainConfig, resume: bool = False) -> dict:
@@ -192,14 +213,13 @@ def _train(config: MaterialTrainConfig, resume: bool) -> dict:
 
     config = resolve_config(config, resume)
     run_dir = Path(config.output)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        config.save(run_dir / CONFIG_FILE)
     if config.threads:
         torch.set_num_threads(config.threads)
     names = MATERIAL_OUTPUTS[config.outputs]
-    model = build_material_model(config.encoder, config.inputs, config.outputs, seed=config.seed,
-                                 pretrained=config.pretrained and not resume)
+    model = initial_model(config, resume)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        config.save(run_dir / CONFIG_FILE)
     if config.bf16:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)

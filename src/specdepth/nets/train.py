@@ -72,6 +72,9 @@ def resumed_config(config, resume: bool, config_class, resumable: tuple[str, ...
         raise InputError("no run folder given (-o RUN_DIR)")
     if run_dir.exists() and not run_dir.is_dir():
         raise InputError(f"{run_dir}: the run folder is a file; pass a folder with -o")
+    if resume and getattr(config, "init", None):
+        raise InputError(f"{run_dir}: --init starts a new run, --resume continues this one (from its checkpoint); "
+                         "drop --init")
     if resume:
         if not checkpoint_exists(run_dir) or not (run_dir / CONFIG_FILE).is_file():
             raise InputError(f"{run_dir}: no run to resume (config.json and checkpoint.json missing); drop --resume to start one")
@@ -108,6 +111,12 @@ def resolve_config(config: TrainConfig, resume: bool) -> TrainConfig:
     config.val_samples = len(find_samples(config.val, config.task, **found)) if config.val else None
     config.stage2_samples = len(find_samples(config.stage2_data, config.task, **found)) if config.stage2_data else None
     config.select = config.selection()
+    if config.init:  # the network goes on with the input normalisation it learned on
+        from specdepth.nets.init_weights import read_init
+
+        config.init, card = read_init(config.init["file"])
+        config.normalization = card["input"].get("normalization", "dataset")
+        config.mean, config.std = list(card["input"]["mean"]), list(card["input"]["std"])
     if config.normalization == "imagenet":
         config.mean, config.std = list(IMAGENET_MEAN), list(IMAGENET_STD)
     elif config.mean is None or config.std is None:
@@ -226,10 +235,29 @@ def _card(config: TrainConfig, epoch: int, metrics: dict, seconds: float, device
                      "stage2": stage2, "epochs": config.total_epochs, "epoch_selected": epoch,
                      "seconds": round(seconds, 1), "device": str(device)},
         "settings": config.to_dict(),
+        "init": config.init,
         "metrics": {"epoch": epoch, "selected_by": config.selection(), **metrics},
         "created": utc_now(),
         "versions": config.versions,
     }
+
+
+def initial_model(config: TrainConfig, resume: bool = False):
+    """The network of the resolved ``config`` before its first step: seeded random weights, the
+    encoder's ImageNet ones (``pretrained``) or those of ``init``; on ``resume`` random (the
+    checkpoint's weights are loaded next). InputError for --init weights of another network."""
+    from specdepth.nets.samples import INPUT_CHANNELS
+
+    channels = config.decoder_channels
+    model = build_model(config.task, config.arch, config.encoder, config.joint_decoder,
+                        tuple(channels) if isinstance(channels, list) else channels, seed=config.seed,
+                        pretrained=config.pretrained and not resume, heads=tuple(config.heads or ()),
+                        in_channels=INPUT_CHANNELS[config.input_layout])
+    if config.init and not resume:
+        from specdepth.nets.init_weights import load_init
+
+        load_init(model, config.init)
+    return model
 
 
 def train(config: TrainConfig, resume: bool = False) -> dict:
@@ -249,19 +277,14 @@ def _train(config: TrainConfig, resume: bool, world: distributed.World) -> dict:
     config = resolve_config(config, resume)
     run_dir = Path(config.output)
     device = world.device
-    if world.main:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        if not resume:
-            config.save(run_dir / CONFIG_FILE)
     if config.threads and device.type == "cpu":
         torch.set_num_threads(config.threads)
 
-    from specdepth.nets.samples import INPUT_CHANNELS
-
-    model = build_model(config.task, config.arch, config.encoder, config.joint_decoder,
-                        tuple(config.decoder_channels) if isinstance(config.decoder_channels, list) else config.decoder_channels,
-                        seed=config.seed, pretrained=config.pretrained and not resume, heads=tuple(config.heads or ()),
-                        in_channels=INPUT_CHANNELS[config.input_layout]).to(device)
+    model = initial_model(config, resume).to(device)
+    if world.main:  # after the checks of the network: a refused --init leaves no run folder
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if not resume:
+            config.save(run_dir / CONFIG_FILE)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
