@@ -31,6 +31,10 @@ def test_matched_scale_is_clamped_and_other_policies():
     assert network_scale(wide, CARD) == MAX_UPSCALE
     assert network_scale(tiny, CARD, "full") == 1.0 and network_scale(tiny, CARD, 0.5) == 0.5
     assert network_scale(tiny, {}, "matched") == 1.0 and training_focal_px({}) is None
+    named = {"training": {"data": {"settings": {"camera": "d435_424x240"}}}}  # cards name the generator's preset
+    assert training_focal_px(named) == pytest.approx(preset("d435_424x240").fx)
+    assert network_scale(preset("d435_424x240"), named) == pytest.approx(1.0)
+    assert training_focal_px({"training": {"data": {"settings": {"camera": "no_such_camera"}}}}) is None
     with pytest.raises(InputError, match="network scale"):
         network_scale(tiny, CARD, 9.0)
 

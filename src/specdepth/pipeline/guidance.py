@@ -52,9 +52,14 @@ class Guidance:
 
 
 def training_focal_px(card: dict) -> float | None:
-    """The training camera's fx in pixels from a model card (None when the card has no camera)."""
+    """The training camera's fx in pixels from a model card: its intrinsics, or the camera
+    preset it names (``generate --camera``); None when the card has no (known) camera."""
+    from specdepth.scene.presets import PRESET_NAMES, preset
+
     try:
         camera = card["training"]["data"]["settings"]["camera"]
+        if isinstance(camera, str):
+            return float(preset(camera).fx) if camera in PRESET_NAMES else None
         return float(camera["fx"])
     except (KeyError, TypeError, ValueError):
         return None
