@@ -33,7 +33,7 @@ def material_data(tmp_path_factory) -> dict[str, Path]:
 
 
 def tiny_material_config(data: dict[str, Path], output: Path, **overrides):
-    from specdepth.nets.material_train import MaterialTrainConfig
+    from specdepth.nets.config import MaterialTrainConfig
 
     settings = dict(data=str(data["train"]), val=str(data["val"]), output=str(output), encoder=TINY_ENCODER,
                     inputs=6, outputs=5, size=TINY_SIZE, epochs=4, batch=4, lr=1e-3, augment=False, threads=1,
@@ -46,7 +46,7 @@ def tiny_material_config(data: dict[str, Path], output: Path, **overrides):
 def material_run(material_data, tmp_path_factory, one_torch_thread) -> dict:
     """A 4-epoch 6-channel, 5-output run at 64x64 on the tiny dataset."""
     pytest.importorskip("timm")
-    from specdepth.nets.material_train import train_material
+    from specdepth.nets.train import train as train_material
 
     run_dir = tmp_path_factory.mktemp("material_run") / "run"
     return train_material(tiny_material_config(material_data, run_dir))

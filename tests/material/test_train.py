@@ -46,7 +46,7 @@ def test_weights_card_and_predictor(material_run, material_data):
 def test_evaluate_matches_validation_metric(material_run, material_data):
     from specdepth.nets.material import find_material_samples
     from specdepth.nets.material_predict import MaterialPredictor
-    from specdepth.nets.material_train import evaluate_material
+    from specdepth.nets.material_task import evaluate_material
 
     predictor = MaterialPredictor(material_run["weights"], threads=1)
     m = evaluate_material(predictor, find_material_samples(material_data["val"]))
@@ -59,7 +59,7 @@ def test_evaluate_matches_validation_metric(material_run, material_data):
 def test_resume_continues(material_run, material_data, tmp_path):
     import shutil
 
-    from specdepth.nets.material_train import train_material
+    from specdepth.nets.train import train as train_material
 
     from .conftest import tiny_material_config
 
@@ -88,7 +88,7 @@ def test_tampered_weights_are_refused(material_run, tmp_path):
 
 
 def test_config_checks(material_data, tmp_path):
-    from specdepth.nets.material_train import train_material
+    from specdepth.nets.train import train as train_material
 
     from .conftest import tiny_material_config
 
@@ -133,7 +133,9 @@ def test_init_from_a_material_network(material_run, material_data, tmp_path, cap
     the source's), records them, and takes encoder / inputs / outputs from their card."""
     from specdepth.cli.main import main
     from specdepth.nets.material import MaterialDataset, find_material_samples
-    from specdepth.nets.material_train import MaterialTrainConfig, predict_dataset, resolve_config
+    from specdepth.nets.config import MaterialTrainConfig
+    from specdepth.nets.material_task import predict_dataset
+    from specdepth.nets.train import resolve_config
     from specdepth.nets.models import load_weights
 
     from .conftest import tiny_material_config
@@ -142,7 +144,7 @@ def test_init_from_a_material_network(material_run, material_data, tmp_path, cap
     config = resolve_config(tiny_material_config(material_data, tmp_path / "a", init=init, seed=9), resume=False)
     source, card = load_weights(material_run["weights"])
     assert config.mean == card["input"]["mean"] and len(config.init["sha256"]) == 64
-    from specdepth.nets.material_train import initial_model
+    from specdepth.nets.train import initial_model
 
     model = initial_model(config)
     loader = torch.utils.data.DataLoader(MaterialDataset(find_material_samples(material_data["val"]), 6, source.outputs,

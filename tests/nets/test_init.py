@@ -23,7 +23,8 @@ def test_init_starts_from_the_source_weights(trained_run, tiny_data, tmp_path):
     from specdepth.nets.data import SampleDataset
     from specdepth.nets.models import load_weights
     from specdepth.nets.samples import find_samples
-    from specdepth.nets.train import initial_model, resolve_config, validate
+    from specdepth.nets.map_task import validate
+    from specdepth.nets.train import initial_model, resolve_config
 
     config = resolve_config(tiny_config(tiny_data, tmp_path / "run", seed=5, init=_init(trained_run)), resume=False)
     source, card = load_weights(trained_run["weights"])

@@ -265,7 +265,7 @@ def run_material(args: argparse.Namespace) -> int:
     require_extra("train", "eval-nets --task material")
     from specdepth.metrics.material import PARAMETERS
     from specdepth.nets.material_predict import MaterialPredictor
-    from specdepth.nets.material_train import evaluate_material
+    from specdepth.nets.material_task import evaluate_material
 
     report: dict = {"task": "material", "results": []}
     table = Table(title="material networks (MSE over outputs and samples; MAE per parameter)")

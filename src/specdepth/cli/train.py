@@ -1,7 +1,7 @@
 """``specdepth train normals|boundaries|joint`` (the map networks, thesis III.3) and ``specdepth
 train material`` (the material network, thesis IV.3), each with its own options. Both need the
 ``[train]`` extra (PyTorch); the code is in :mod:`specdepth.nets` (:mod:`specdepth.nets.train`,
-:mod:`specdepth.nets.material_train`)."""
+one loop for both)."""
 
 from __future__ import annotations
 
@@ -129,8 +129,7 @@ def _add_maps(tasks: argparse._SubParsersAction, task: str) -> None:
 
 
 def _add_material(tasks: argparse._SubParsersAction) -> None:
-    # The defaults are MaterialTrainConfig's (specdepth.nets.material_train, which imports torch: not
-    # imported for --help); an option left out keeps the config's default.
+    # An option left out keeps MaterialTrainConfig's default (specdepth.nets.config).
     p = tasks.add_parser(
         "material", help="the material regression network (thesis IV.3)",
         description="Train the material network on a dataset of specdepth generate --mode material: a timm encoder "
@@ -206,7 +205,8 @@ def run_maps(args: argparse.Namespace) -> int:
 
 def run_material(args: argparse.Namespace) -> int:
     _start(args)
-    from specdepth.nets.material_train import MaterialTrainConfig, train_material
+    from specdepth.nets.config import MaterialTrainConfig
+    from specdepth.nets.train import train
 
     given = {"encoder": args.encoder, "inputs": args.inputs, "outputs": args.outputs, "epochs": args.epochs,
              "lr": args.lr, "lr_patience": args.lr_patience}
@@ -228,7 +228,7 @@ def run_material(args: argparse.Namespace) -> int:
         batch=args.batch, seed=args.seed, bf16=args.bf16, threads=args.threads, max_samples=args.count,
         pretrained=args.pretrained, name=args.name, progress=not args.no_progress, init=_init(args),
         **{k: v for k, v in given.items() if v is not None})
-    _report(train_material(config, resume=args.resume))
+    _report(train(config, resume=args.resume))
     return 0
 
 

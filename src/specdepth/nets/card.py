@@ -95,6 +95,15 @@ def read_card(weights: str | Path) -> dict:
     return card
 
 
+def write_card(weights: str | Path, card: dict) -> Path:
+    """Write ``card`` as the model card beside ``weights`` (strict JSON, atomically); its path."""
+    from specdepth.io.jsonfile import write_json
+
+    path = card_path(weights)
+    write_json(path, card)
+    return path
+
+
 def verify_hash(weights: str | Path, card: dict) -> str:
     """Check the SHA-256 of ``weights`` against the card entry for its kind (.safetensors: "sha256";
     .onnx: "onnx" -> "sha256"); return the digest. InputError on a mismatch."""

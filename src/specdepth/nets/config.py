@@ -1,4 +1,6 @@
-"""The training configuration: one typed dataclass, saved resolved as ``RUN_DIR/config.json``.
+"""The training configurations: typed dataclasses, one base (:class:`RunConfig`) and one per
+network family (:class:`TrainConfig`: normals, boundaries, joint; :class:`MaterialTrainConfig`),
+saved resolved as ``RUN_DIR/config.json``.
 
 "Resolved" means that everything chosen at run time is written down too: the input
 normalisation computed from the training set (``mean``/``std``), the number of samples found,
@@ -11,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 from specdepth.errors import InputError
 from specdepth.nets import ARCHS, TASKS
@@ -22,6 +25,15 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 NORMALIZATIONS = ("dataset", "imagenet")
 CONFIG_FORMAT = "specdepth.nets.train-config/1"
+MATERIAL_CONFIG_FORMAT = "specdepth.nets.material-config/1"
+# The material network's input (specdepth.nets.material_inputs; here so that --help reads them
+# without numpy): channels (3 masked, 6 masked + full), the crop side in pixels, the crop margin.
+MATERIAL_INPUTS = (3, 6)
+#: timm encoders of the material network whose training step was measured (docs/nets/notes.md).
+MATERIAL_ENCODERS = ("resnet18", "resnet10t", "mobilenetv3_large_100", "efficientnet_b0", "inception_v4")
+DEFAULT_MATERIAL_ENCODER = "resnet18"
+DEFAULT_SIZE = 128
+DEFAULT_MARGIN = 0.15
 INIT_AND_PRETRAINED = ("--init and --pretrained: give one (--init starts from the weights of an earlier network, "
                        "--pretrained the encoder from ImageNet's)")
 
@@ -44,12 +56,47 @@ class Augment:
     random_crop: bool = True  # crop position random (else centred) when the aspect ratio differs
 
 
+@dataclass
 class RunConfig:
-    """What the training configurations (dataclasses with a ``format`` and a ``name`` field)
-    share: the weights name, and the resolved config as strict JSON with its format checked."""
+    """What every training configuration shares (a dataclass per task family: :class:`TrainConfig`,
+    :class:`MaterialTrainConfig`): the run folder and data, the schedule, the weights name, and the
+    resolved config as strict JSON with its format checked. Paths are stored as given (strings)."""
 
     #: What the messages call the config ("a specdepth <KIND> config").
-    KIND = "training"
+    KIND: ClassVar[str] = "training"
+    #: Options that may differ when a run is resumed; everything else comes from RUN_DIR/config.json.
+    RESUMABLE: ClassVar[tuple[str, ...]] = ("epochs", "workers", "progress", "threads", "device")
+
+    data: str = ""
+    output: str = ""
+    val: str | None = None
+    encoder: str = "resnet18"
+    pretrained: bool = False  # encoder from ImageNet weights (specdepth.nets.pretrained)
+    init: dict | None = None  # {"file", "sha256"}: start from these weights (specdepth.nets.init_weights)
+    epochs: int = 10
+    batch: int = 8  # per process
+    lr: float = 1e-4
+    lr_factor: float = 0.1  # ReduceLROnPlateau
+    lr_patience: int = 2  # epochs without improvement before the factor applies
+    workers: int = 2  # data-loading processes
+    seed: int = 0
+    bf16: bool = False  # autocast to bfloat16 (CPU with AMX, or CUDA)
+    threads: int | None = None  # torch intra-op threads on CPU (None: torch's default)
+    device: str = "auto"  # auto: cuda:<LOCAL_RANK> when available, else cpu
+    max_samples: int | None = None  # use only the first N training samples
+    name: str | None = None  # weights file name; default: default_name()
+    progress: bool = True
+    # resolved at the start of the run
+    mean: list[float] | None = None  # input normalisation actually used
+    std: list[float] | None = None
+    train_samples: int | None = None
+    val_samples: int | None = None
+    versions: dict = field(default_factory=dict)
+    format: str = ""
+
+    @property
+    def total_epochs(self) -> int:
+        return self.epochs
 
     @property
     def weights_name(self) -> str:
@@ -57,6 +104,31 @@ class RunConfig:
 
     def default_name(self) -> str:
         raise NotImplementedError
+
+    def common_problems(self, min_batch: int = 1, min_samples: int = 1) -> list[str]:
+        """What is wrong with the options every run has (``min_batch``, ``min_samples``: the
+        smallest batch and --count this kind of network trains with)."""
+        problems = []
+        if self.epochs < 0:
+            problems.append("epochs must not be negative")
+        if self.batch < min_batch:
+            problems.append(f"batch must be >= {min_batch}{' (BatchNorm)' if min_batch > 1 else ''}, got {self.batch}")
+        if not self.lr > 0:
+            problems.append("the learning rate must be positive")
+        if self.workers < 0:
+            problems.append(f"workers must be >= 0, got {self.workers}")
+        if self.max_samples is not None and self.max_samples < min_samples:
+            problems.append(f"max samples must be >= {min_samples}, got {self.max_samples}")
+        if self.pretrained and self.init:
+            problems.append(INIT_AND_PRETRAINED)
+        elif self.pretrained:
+            from specdepth.nets.pretrained import require_pretrained
+
+            try:
+                require_pretrained(self.encoder)
+            except InputError as err:
+                problems.append(str(err))
+        return problems
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -90,30 +162,16 @@ class RunConfig:
 
 @dataclass
 class TrainConfig(RunConfig):
-    """Everything one training run depends on. Paths are stored as given (strings)."""
+    """Everything one training run of a map network (normals, boundaries, joint) depends on."""
+
+    RESUMABLE: ClassVar[tuple[str, ...]] = ("epochs", "stage2_epochs", "workers", "progress", "threads", "device")
 
     task: str = "normals"
-    data: str = ""
-    output: str = ""
-    val: str | None = None
     arch: str = "unet"
-    encoder: str = "resnet18"
-    pretrained: bool = False  # encoder from ImageNet weights (specdepth.nets.pretrained)
-    init: dict | None = None  # {"file", "sha256"}: start from these weights (specdepth.nets.init_weights)
     joint_decoder: str = "shared"
     decoder_channels: list[int] | int | None = None  # None: smp's defaults
     resolution: tuple[int, int] = (256, 256)  # training (width, height), multiples of the stride
-    epochs: int = 10
-    batch: int = 8  # per process
-    lr: float = 1e-4
-    lr_factor: float = 0.1  # ReduceLROnPlateau
-    lr_patience: int = 2  # epochs without improvement before the factor applies
-    workers: int = 2
-    seed: int = 0
-    bf16: bool = False  # autocast to bfloat16 (CPU with AMX, or CUDA)
     channels_last: bool = False
-    threads: int | None = None  # torch intra-op threads on CPU (None: torch's default)
-    device: str = "auto"  # auto: cuda:<LOCAL_RANK> when available, else cpu
     normal_loss: str = "cosine"  # cosine | angle | aleatoric (needs the confidence head)
     boundary_weight: float = 10.0
     boundary_loss_weight: float = 1.0  # joint: loss = normal + this x boundary
@@ -128,22 +186,13 @@ class TrainConfig(RunConfig):
     # --val is given, else loss), loss, object_normal_mean
     select: str = "auto"
     normalization: str = "dataset"
-    mean: list[float] | None = None  # resolved: input normalisation actually used
-    std: list[float] | None = None
     stats_images: int = 256  # training images (evenly spaced) for the dataset mean/std
-    max_samples: int | None = None  # use only the first N training samples
     augment: Augment = field(default_factory=Augment)
     # Optional second stage (thesis III.3.1): more epochs on a second dataset at a lower lr.
     stage2_data: str | None = None
     stage2_epochs: int = 0
     stage2_lr: float = 1e-5
-    name: str | None = None  # weights file name; default "<task>-<arch>-<encoder>"
-    progress: bool = True
-    # resolved at the start of the run
-    train_samples: int | None = None
-    val_samples: int | None = None
-    stage2_samples: int | None = None
-    versions: dict = field(default_factory=dict)
+    stage2_samples: int | None = None  # resolved
     format: str = CONFIG_FORMAT
 
     @property
@@ -178,16 +227,12 @@ class TrainConfig(RunConfig):
         w, h = self.resolution
         if w <= 0 or h <= 0 or w % stride or h % stride:
             problems.append(f"resolution {w}x{h}: width and height must be positive multiples of {stride} for {self.arch}")
-        if self.epochs < 0 or self.stage2_epochs < 0:
+        if self.stage2_epochs < 0:
             problems.append("epochs must not be negative")
-        if self.batch < 1:
-            problems.append(f"batch must be >= 1, got {self.batch}")
         if self.arch == "deeplabv3" and self.batch < 2:
             problems.append("deeplabv3 needs --batch >= 2 in training (BatchNorm on its 1x1 pooled features)")
-        if not self.lr > 0 or not self.stage2_lr > 0:
-            problems.append("learning rates must be positive")
-        if self.workers < 0:
-            problems.append(f"workers must be >= 0, got {self.workers}")
+        if not self.stage2_lr > 0:
+            problems.append("the second stage's learning rate must be positive")
         from specdepth.nets.samples import INPUTS
 
         heads = list(self.heads or [])
@@ -214,17 +259,7 @@ class TrainConfig(RunConfig):
             problems.append(f"select must be one of {', '.join(SELECTIONS)}, got {self.select!r}")
         elif self.select == "object_normal_mean" and (self.task == "boundaries" or not self.val):
             problems.append("selecting the epoch by the object normals needs a normal head and --val DIR")
-        if self.max_samples is not None and self.max_samples < 1:
-            problems.append(f"max samples must be >= 1, got {self.max_samples}")
-        if self.pretrained and self.init:
-            problems.append(INIT_AND_PRETRAINED)
-        elif self.pretrained:
-            from specdepth.nets.pretrained import require_pretrained
-
-            try:
-                require_pretrained(self.encoder)
-            except InputError as err:
-                problems.append(str(err))
+        problems += self.common_problems()
         if problems:
             raise InputError("; ".join(problems))
 
@@ -248,3 +283,48 @@ class TrainConfig(RunConfig):
         cfg.resolution = tuple(cfg.resolution)
         cfg.object_crop_scale = tuple(cfg.object_crop_scale)
         return cfg
+
+
+@dataclass
+class MaterialTrainConfig(RunConfig):
+    """Everything a material training run depends on (thesis IV.3; :mod:`specdepth.nets.material`)."""
+
+    KIND: ClassVar[str] = "material training"
+    task: ClassVar[str] = "material"
+
+    encoder: str = DEFAULT_MATERIAL_ENCODER  # a timm model name
+    inputs: int = 6  # 3: masked image; 6: masked + full crop
+    outputs: int = 5  # 5: metallic, roughness, R, G, B; 4: roughness, R, G, B
+    size: int = DEFAULT_SIZE  # square input side, pixels
+    margin: float = DEFAULT_MARGIN
+    epochs: int = 20
+    lr: float = 1e-3
+    lr_patience: int = 3  # epochs without improvement before the factor applies (docs/nets/notes.md)
+    workers: int = 0  # the samples are held in memory
+    augment: bool = True  # crop jitter and mirroring (never colour jitter: the colour is a target)
+    format: str = MATERIAL_CONFIG_FORMAT
+
+    @property
+    def channels_last(self) -> bool:
+        return self.bf16
+
+    def check(self) -> None:
+        problems = []
+        if self.inputs not in MATERIAL_INPUTS:
+            problems.append(f"--inputs must be 3 or 6, got {self.inputs}")
+        if self.outputs not in (4, 5):
+            problems.append(f"--outputs must be 5 (metallic, roughness, R, G, B) or 4 (roughness, R, G, B), got {self.outputs}")
+        if self.size < 32 or self.size % 32:
+            problems.append(f"input size must be a multiple of 32 (>= 32), got {self.size}")
+        if not 0 <= self.margin <= 2:
+            problems.append(f"margin must be in [0, 2], got {self.margin}")
+        import timm
+
+        if self.encoder not in timm.list_models():
+            problems.append(f"unknown timm encoder {self.encoder!r}; e.g. {', '.join(MATERIAL_ENCODERS)}")
+        problems += self.common_problems(min_batch=2, min_samples=2)
+        if problems:
+            raise InputError("; ".join(problems))
+
+    def default_name(self) -> str:
+        return f"material-{self.encoder}-{self.inputs}ch-{self.outputs}out"

@@ -1,4 +1,5 @@
-"""ONNX export of trained weights, checked against PyTorch: one exporter for every network.
+"""ONNX export of trained weights, checked against PyTorch: one exporter for every task (the
+graph's names and check input come from the task, :meth:`specdepth.nets.task.Task.onnx_graph`).
 
 Map networks (normals, boundaries, joint): the graph takes ``color``: float32 (N, 3, H, W),
 normalised as the model card's ``input`` says (RGB-D networks: ``rgbd`` (N, 5, H, W), the colour
@@ -30,17 +31,10 @@ import numpy as np
 import torch
 
 from specdepth.errors import InputError
-from specdepth.nets.card import card_path, sha256_file
-from specdepth.nets.material import TASK as MATERIAL_TASK
-from specdepth.nets.models import InferenceNet, load_weights
+from specdepth.nets.card import card_path, sha256_file, write_card
+from specdepth.nets.models import load_weights
+from specdepth.nets.tasks import get_task
 
-INPUT_NAME = "color"
-RGBD_INPUT_NAME = "rgbd"
-MATERIAL_INPUT_NAME = "image"
-CHECK_SIZE = (96, 128)  # (H, W) of the random check input, times the stride multiple
-#: max |ONNX - PyTorch| allowed by the check: map networks (outputs unit vectors and
-#: probabilities), the material network (values in [0, 1]).
-TOLERANCE = {"maps": 1e-3, MATERIAL_TASK: 1e-4}
 HALF_SUFFIX = "__fp16"
 
 
@@ -51,7 +45,7 @@ def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tol
 
     The export is run once under ONNX Runtime on a random input and compared with PyTorch
     (float32; with ``half``, the weights rounded to float16); a difference above
-    ``check_tolerance`` (default :data:`TOLERANCE` of the task) raises RuntimeError and writes nothing.
+    ``check_tolerance`` (default: the task's, 1e-3 for the map networks, 1e-4 for material) raises RuntimeError and writes nothing.
 
     Args:
         half: store the weights as float16 (see the module docstring): half the file size.
@@ -60,7 +54,6 @@ def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tol
         the card's "onnx" entry.
     """
     from specdepth.io.atomic import atomic_write
-    from specdepth.io.jsonfile import write_json
 
     out = Path(out)
     if out.suffix.lower() != ".onnx":
@@ -70,7 +63,7 @@ def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tol
     model, card = load_weights(weights, "cpu")
     graph = _graph(model, card)
     if check_tolerance is None:
-        check_tolerance = TOLERANCE[graph["kind"]]
+        check_tolerance = graph["tolerance"]
     net, x = graph["net"], graph["x"]
     with atomic_write(out) as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -86,42 +79,15 @@ def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tol
              "max_abs_diff_vs_torch": diff, "input": {"name": graph["input"], "shape": graph["shape"]},
              "outputs": graph["outputs"]}
     new_card = dict(card) | {"onnx": entry}
-    target = card_path(out)
-    if target != card_path(weights):
+    if card_path(out) != card_path(weights):
         new_card["source"] = {"file": Path(weights).name, "sha256": card.get("sha256")}
-    write_json(target, new_card)
+    write_card(out, new_card)
     return entry
 
 
-def export_material_onnx(weights: str | Path, out: str | Path, opset: int = 18, check_tolerance: float | None = None,
-                         half: bool = False) -> dict:
-    """:func:`export_onnx` for a material network (InputError for any other)."""
-    from specdepth.nets.card import read_card
-
-    if read_card(weights)["model"].get("task") != MATERIAL_TASK:
-        raise InputError(f"{weights}: not a material network")
-    return export_onnx(weights, out, opset, check_tolerance, half)
-
-
 def _graph(model: torch.nn.Module, card: dict) -> dict:
-    """What the export of ``model`` needs: the module to trace, the check input ``x``, input and
-    output names, dynamic axes, the input's shape in words and the tolerance ``kind``."""
-    if card["model"].get("task") == MATERIAL_TASK:
-        size = int(card["input"]["size"])
-        x = torch.randn(2, model.in_channels, size, size, generator=torch.Generator().manual_seed(0))
-        return {"kind": MATERIAL_TASK, "net": model.eval(), "x": x, "input": MATERIAL_INPUT_NAME, "outputs": ["material"],
-                "axes": {MATERIAL_INPUT_NAME: {0: "batch"}, "material": {0: "batch"}},
-                "shape": f"(N, {model.in_channels}, {size}, {size}) float32"}
-    stride = model.stride
-    h, w = (-(-CHECK_SIZE[0] // stride) * stride, -(-CHECK_SIZE[1] // stride) * stride)
-    channels = int(getattr(model, "in_channels", 3))
-    name = INPUT_NAME if channels == 3 else RGBD_INPUT_NAME
-    net = InferenceNet(model).eval()
-    names = list(net.outputs)
-    spatial = {0: "batch", 2: "height", 3: "width"}
-    return {"kind": "maps", "net": net, "x": torch.randn(1, channels, h, w, generator=torch.Generator().manual_seed(0)),
-            "input": name, "outputs": names, "axes": {n: spatial for n in [name, *names]},
-            "shape": f"(N, {channels}, H, W) float32, H and W multiples of the stride"}
+    """What the export of ``model`` needs, from its task (:meth:`specdepth.nets.task.Task.onnx_graph`)."""
+    return get_task(card["model"]["task"]).onnx_graph(model, card)
 
 
 def store_half(path: str | Path) -> int:

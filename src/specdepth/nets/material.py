@@ -9,7 +9,7 @@ per channel with the training set's mean/std (:func:`material_mean_std`). Loss: 
 outputs and the samples (:func:`material_loss`). Encoders: any timm model name;
 :data:`MATERIAL_ENCODERS` lists the ones measured (docs/nets/notes.md; the thesis used
 ``inception_v4``). Weights: :func:`specdepth.nets.models.save_weights`; ONNX:
-:func:`specdepth.nets.export.export_material_onnx`; on photos:
+:func:`specdepth.nets.export.export_onnx`; on photos:
 :class:`specdepth.nets.material_predict.MaterialPredictor` (torch-free for ``.onnx``).
 """
 
@@ -25,20 +25,19 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from specdepth.errors import InputError
+from specdepth.nets.config import DEFAULT_MATERIAL_ENCODER, MATERIAL_ENCODERS
 from specdepth.nets.material_inputs import DEFAULT_MARGIN, DEFAULT_SIZE, INPUT_CHANNELS, prepare_input
 from specdepth.metrics.material import truth_vector
 
 TASK = "material"
 MATERIAL_OUTPUTS = {5: ("metallic", "roughness", "r", "g", "b"), 4: ("roughness", "r", "g", "b")}
-#: timm encoders whose training step was measured (docs/nets/notes.md).
-MATERIAL_ENCODERS = ("resnet18", "resnet10t", "mobilenetv3_large_100", "efficientnet_b0", "inception_v4")
-DEFAULT_MATERIAL_ENCODER = "resnet18"
 
 
 class MaterialNet(nn.Module):
     """timm encoder + linear head + sigmoid; ``forward`` maps (B, C, S, S) to (B, O) in [0, 1]."""
 
     task = TASK
+    output_name = "material"  # the one output's name (ONNX graph, predictors)
 
     def __init__(self, encoder: str = DEFAULT_MATERIAL_ENCODER, in_channels: int = 6, n_outputs: int = 5) -> None:
         super().__init__()

@@ -20,9 +20,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-INPUT_CHANNELS = (3, 6)
-DEFAULT_SIZE = 128
-DEFAULT_MARGIN = 0.15
+from specdepth.nets.config import DEFAULT_MARGIN, DEFAULT_SIZE  # noqa: F401 (the defaults of this module)
+from specdepth.nets.config import MATERIAL_INPUTS as INPUT_CHANNELS
+
 #: training jitter: margin drawn from this range, centre shifted by up to this fraction of the side
 MARGIN_RANGE = (0.05, 0.35)
 SHIFT_FRACTION = 0.08

@@ -28,7 +28,8 @@ from torch import nn
 
 from specdepth.errors import InputError
 from specdepth.nets import ARCHS, ENCODERS, JOINT_DECODERS, TASKS
-from specdepth.nets.card import CARD_FORMAT, OUTPUT_DOCS, card_path, read_card, sha256_file, utc_now, verify_hash
+from specdepth.nets.card import (CARD_FORMAT, OUTPUT_DOCS, card_path, read_card, sha256_file, utc_now, verify_hash,
+                                 write_card)
 
 OUTPUTS = {"normals": ("normals",), "boundaries": ("boundary",), "joint": ("normals", "boundary")}
 #: The optional extra heads, after the task's outputs (1 channel each).
@@ -240,7 +241,6 @@ def save_weights(model, path: str | Path, card: dict, half: bool = True) -> dict
     from safetensors.torch import save_file
 
     from specdepth.io.atomic import atomic_write
-    from specdepth.io.jsonfile import write_json
 
     path = Path(path)
     if path.suffix != ".safetensors":
@@ -259,7 +259,7 @@ def save_weights(model, path: str | Path, card: dict, half: bool = True) -> dict
     card.setdefault("created", utc_now())
     card.setdefault("outputs", {name: OUTPUT_DOCS[name] for name in model.outputs})
     card.pop("onnx", None)  # a new weights file invalidates an earlier export
-    write_json(card_path(path), card)
+    write_card(path, card)
     return card
 
 

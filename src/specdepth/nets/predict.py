@@ -12,7 +12,7 @@ RGB-D networks (card ``input.layout`` "rgbd") also take ``raw_depth``: float32 (
 reflection to the network's stride (:mod:`specdepth.nets.padding`), run, and cut back.
 
 Two backends, one API: PyTorch (``.safetensors``, needs the ``[train]`` extra) and ONNX Runtime
-(``.onnx`` from :func:`export_onnx`, core install). Either way the file's SHA-256 must match its
+(``.onnx`` from :func:`specdepth.nets.export.export_onnx`, core install). Either way the file's SHA-256 must match its
 model card (``<name>.json`` beside it) or loading fails with InputError. Two single-task
 networks combine with :class:`CombinedPredictor`.
 """
@@ -34,22 +34,107 @@ class Prediction(NamedTuple):
     boundary: np.ndarray | None  # float32 (H, W), probability
 
 
-class Predictor:
-    """Shared pre/post-processing; subclasses run the network (:meth:`_run`). ``layout``: the
-    card's input layout, "rgb" or "rgbd"."""
+class NetPredictor:
+    """The base of every predictor: one network file, its model card (SHA-256 checked) and a
+    backend that runs it on normalised input arrays (:meth:`run`): PyTorch for ``.safetensors``
+    (float32, or ``bf16`` autocast + channels_last; the ``[train]`` extra), ONNX Runtime for
+    ``.onnx`` (core install, CPU execution provider unless ``providers`` says otherwise).
+    ``threads``: intra-op threads (None: the library's default). Subclasses add the task's
+    pre- and post-processing."""
 
-    backend = "?"
+    def __init__(self, path: str | Path, backend: str = "auto", device: str = "cpu", bf16: bool = False,
+                 threads: int | None = None, providers: list[str] | None = None) -> None:
+        self.path = Path(path)
+        if backend == "auto":
+            backend = "onnx" if self.path.suffix.lower() == ".onnx" else "torch"
+        if backend not in ("torch", "onnx"):
+            raise ValueError(f"backend must be torch, onnx or auto, got {backend!r}")
+        self.backend, self.threads, self.bf16 = backend, threads, bf16
+        self.card = read_card(self.path)
+        if backend == "onnx":
+            if self.path.suffix.lower() != ".onnx":
+                raise InputError(f"{self.path}: the ONNX Runtime backend runs .onnx files (export one with specdepth "
+                                 "export-onnx)")
+            self._open_onnx(providers)
+        else:
+            from specdepth.nets import require_torch
 
-    def __init__(self, card: dict, path: Path) -> None:
-        self.card = card
-        self.path = path
-        model = card["model"]
+            require_torch(f"running {self.path.name} with PyTorch (or use its .onnx export)")
+            self._open_torch(device)
+
+    @property
+    def name(self) -> str:
+        return str(self.card.get("name", self.path.stem))
+
+    def _open_onnx(self, providers: list[str] | None) -> None:
+        try:
+            import onnxruntime as ort
+        except ImportError:
+            raise InputError("running .onnx networks needs onnxruntime: pip install onnxruntime") from None
+        verify_hash(self.path, self.card)
+        options = ort.SessionOptions()
+        if self.threads:
+            options.intra_op_num_threads = int(self.threads)
+        try:
+            self.session = ort.InferenceSession(str(self.path), options, providers=providers or ["CPUExecutionProvider"])
+        except Exception as err:  # onnxruntime raises its own exception types
+            raise InputError(f"{self.path}: ONNX Runtime cannot load it ({str(err).splitlines()[0][:200]})") from None
+        self.input_name = self.session.get_inputs()[0].name
+        self.output_names = [o.name for o in self.session.get_outputs()]
+
+    def _open_torch(self, device: str) -> None:
+        import torch
+
+        from specdepth.nets.models import load_weights
+
+        self.model, self.card = load_weights(self.path, device)
+        self.device = torch.device(device)
+        if self.bf16:
+            self.model = self.model.to(memory_format=torch.channels_last)
+
+    def run(self, x) -> dict[str, np.ndarray]:
+        """The network's outputs by name (float32 numpy; the probabilities of logit heads, sigmoid
+        applied) for the normalised input ``x`` (B, C, H, W), numpy or torch."""
+        if self.backend == "onnx":
+            x = x.numpy() if hasattr(x, "numpy") else x
+            values = self.session.run(self.output_names, {self.input_name: np.asarray(x, dtype=np.float32)})
+            return dict(zip(self.output_names, values))
+        import torch
+
+        from specdepth.nets.models import LOGIT_OUTPUTS
+
+        t = torch.as_tensor(x).to(self.device)
+        if self.bf16:
+            t = t.contiguous(memory_format=torch.channels_last)
+        old = torch.get_num_threads()
+        if self.threads:
+            torch.set_num_threads(int(self.threads))
+        try:
+            with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+                out = self.model(t)
+        finally:
+            torch.set_num_threads(old)
+        if not isinstance(out, dict):  # one-tensor networks (the material network)
+            out = {getattr(self.model, "output_name", "output"): out}
+        return {name: (torch.sigmoid(v.float()) if name in LOGIT_OUTPUTS else v.float()).cpu().numpy()
+                for name, v in out.items()}
+
+
+class Predictor(NetPredictor):
+    """The map networks' predictor (normals, boundary and the extra heads) on colour images of
+    any size: normalisation, reflection padding to the stride, the network, cutting back.
+    ``layout``: the card's input layout, "rgb" or "rgbd"."""
+
+    def __init__(self, path: str | Path, backend: str = "auto", device: str = "cpu", bf16: bool = False,
+                 threads: int | None = None, providers: list[str] | None = None) -> None:
+        super().__init__(path, backend, device, bf16, threads, providers)
+        model = self.card["model"]
         self.task = model["task"]
         self.outputs = tuple(model["outputs"])
         self.stride = int(model["stride"])
-        self.layout = card_layout(card)
-        self.mean = np.asarray(card["input"]["mean"], dtype=np.float32)
-        self.std = np.asarray(card["input"]["std"], dtype=np.float32)
+        self.layout = card_layout(self.card)
+        self.mean = np.asarray(self.card["input"]["mean"], dtype=np.float32)
+        self.std = np.asarray(self.card["input"]["std"], dtype=np.float32)
 
     def preprocess(self, color: np.ndarray, raw_depth: np.ndarray | None = None) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """(float32 (1, C, H', W') normalised and padded, pads); C = 3, or 5 for RGB-D networks
@@ -90,7 +175,7 @@ class Predictor:
         """Every output of the network by name (see the module docstring) for one uint8 (H, W, 3)
         RGB image of any size (and, for RGB-D networks, its raw depth in metres)."""
         x, pads = self.preprocess(color, raw_depth)
-        return self.postprocess_all(self._run(x), pads)
+        return self.postprocess_all(self.run(x), pads)
 
     def predict(self, color: np.ndarray, raw_depth: np.ndarray | None = None) -> Prediction:
         """Normals and boundary probability of one uint8 (H, W, 3) RGB image of any size."""
@@ -98,76 +183,6 @@ class Predictor:
         return Prediction(out.get("normals"), out.get("boundary"))
 
     __call__ = predict
-
-    def _run(self, x: np.ndarray) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-
-class TorchPredictor(Predictor):
-    """PyTorch backend: float32 eager, or bf16 autocast + channels_last (``bf16=True``)."""
-
-    backend = "torch"
-
-    def __init__(self, path: Path, device: str = "cpu", bf16: bool = False, threads: int | None = None) -> None:
-        import torch
-
-        from specdepth.nets.models import load_weights
-
-        if threads:
-            torch.set_num_threads(int(threads))
-        model, card = load_weights(path, device)
-        super().__init__(card, Path(path))
-        self.torch = torch
-        self.device = torch.device(device)
-        self.bf16 = bf16
-        if bf16:
-            model = model.to(memory_format=torch.channels_last)
-        self.model = model
-
-    def _run(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        torch = self.torch
-        t = torch.from_numpy(x).to(self.device)
-        if self.bf16:
-            t = t.contiguous(memory_format=torch.channels_last)
-        with torch.inference_mode(), torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
-            out = self.model(t)
-        from specdepth.nets.models import LOGIT_OUTPUTS
-
-        res = {}
-        for name, value in out.items():
-            value = value.float()
-            if name in LOGIT_OUTPUTS:
-                value = torch.sigmoid(value)
-            res[name] = value.cpu().numpy()
-        return res
-
-
-class OnnxPredictor(Predictor):
-    """ONNX Runtime backend (CPU execution provider unless ``providers`` says otherwise)."""
-
-    backend = "onnx"
-
-    def __init__(self, path: Path, threads: int | None = None, providers: list[str] | None = None) -> None:
-        try:
-            import onnxruntime as ort
-        except ImportError:
-            raise InputError("running .onnx networks needs onnxruntime: pip install onnxruntime") from None
-        card = read_card(path)
-        verify_hash(path, card)
-        super().__init__(card, Path(path))
-        options = ort.SessionOptions()
-        if threads:
-            options.intra_op_num_threads = int(threads)
-        try:
-            self.session = ort.InferenceSession(str(path), options, providers=providers or ["CPUExecutionProvider"])
-        except Exception as err:  # onnxruntime raises its own exception types
-            raise InputError(f"{path}: ONNX Runtime cannot load it ({str(err).splitlines()[0][:200]})") from None
-        self.input_name = self.session.get_inputs()[0].name
-        self.output_names = [o.name for o in self.session.get_outputs()]
-
-    def _run(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        values = self.session.run(self.output_names, {self.input_name: x})
-        return dict(zip(self.output_names, values))
 
 
 class CombinedPredictor:
@@ -217,19 +232,7 @@ def load_predictor(weights: str | Path, backend: str = "auto", device: str = "cp
     path = Path(weights)
     if layout is not None:
         check_layout(path, read_card(path), layout)
-    if backend == "auto":
-        backend = "onnx" if path.suffix.lower() == ".onnx" else "torch"
-    if backend == "onnx":
-        if path.suffix.lower() != ".onnx":
-            raise InputError(f"{path}: the ONNX Runtime backend runs .onnx files (export one with specdepth export-onnx)")
-        return OnnxPredictor(path, threads)
-    if backend == "torch":
-        from specdepth.nets import require_torch
-
-        read_card(path)  # a missing file or card is reported before torch is asked for
-        require_torch(f"running {path.name} with PyTorch")
-        return TorchPredictor(path, device, bf16, threads)
-    raise ValueError(f"backend must be torch, onnx or auto, got {backend!r}")
+    return Predictor(path, backend, device, bf16, threads)
 
 
 def check_layout(path: str | Path, card: dict, layout: str) -> None:
@@ -240,10 +243,3 @@ def check_layout(path: str | Path, card: dict, layout: str) -> None:
         what = {"rgb": "RGB (3 channels)", "rgbd": "RGB-D (colour + raw depth, 5 channels)"}
         raise InputError(f"{path}: a network for {what[have]} input (model card input layout {have}), but {what[layout]} "
                          f"is given; use weights trained with --input-layout {layout}")
-
-
-def export_onnx(weights: str | Path, out: str | Path, opset: int = 18, half: bool = False) -> dict:
-    """Export ``weights`` (.safetensors) to ``out`` (.onnx); see :func:`specdepth.nets.export.export_onnx`."""
-    from specdepth.nets.export import export_onnx as _export
-
-    return _export(weights, out, opset, half=half)
