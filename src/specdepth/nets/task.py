@@ -22,8 +22,9 @@ from specdepth.nets import distributed
 class Task:
     """The interface; subclasses fill in every method that raises NotImplementedError."""
 
-    #: the task's name (``model.task`` in the card)
+    #: the task's name (``model.task`` in the card) and the config class of its runs
     name: str = "?"
+    config_class: type = object
     #: log.csv columns, and the log entries the per-epoch console line shows
     log_columns: tuple[str, ...] = ()
     summary_keys: tuple[str, ...] = ("train_loss",)
@@ -103,6 +104,7 @@ class Task:
 
 
 def nan_to(value: float, default: float) -> float:
+    """``value``, or ``default`` where it is NaN (a metric with nothing to measure)."""
     return default if math.isnan(value) else value
 
 
