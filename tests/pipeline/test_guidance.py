@@ -45,13 +45,14 @@ def predictor():
 
 
 def test_shipped_card_records_the_training_camera(predictor):
-    assert training_focal_px(predictor.predictor.card) == pytest.approx(177.7668, rel=1e-4)
+    # trained on crops of generated D435 424x240 frames: it runs on such frames as they are
+    assert training_focal_px(predictor.predictor.card) == pytest.approx(preset("d435_424x240").fx, rel=1e-6)
     assert predictor.describe()["backend"] == "onnx"  # the shipped default needs no PyTorch
 
 
 def test_maps_come_back_at_the_depth_size(predictor):
     scene = make_tabletop_scene(212, 120, 3)
-    guidance = predictor.predict(scene.color, scene.intrinsics)
+    guidance = predictor.predict(scene.color, scene.intrinsics, scene.raw_depth)
     assert guidance.normals.shape == (120, 212, 3) and guidance.boundaries.shape == (120, 212)
     np.testing.assert_allclose(np.linalg.norm(guidance.normals, axis=2), 1.0, atol=1e-4)
     assert 0.0 <= guidance.boundaries.min() and guidance.boundaries.max() <= 1.0
@@ -77,3 +78,21 @@ def test_predicted_normals_skip_step_b_unless_asked(predictor):
     given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, normals=scene.normals,
                           boundaries=scene.boundary)  # given normals: step (b) as configured, no network
     assert given.networks is None and given.config.cleanup.remove_normal_disagreement
+
+
+def test_a_removal_that_leaves_nothing_completes_the_raw_depth():
+    """Boundaries everywhere would remove every pixel: the raw depth is completed as it is
+    (never a completion from nothing), and the result says so."""
+    from specdepth.depth.cleanup import CleanupConfig
+    from specdepth.pipeline import CorrectionConfig, correct_depth
+
+    scene = make_tabletop_scene(96, 64, 5)
+    everywhere = np.ones(scene.depth.shape, np.float32)
+    config = CorrectionConfig(cleanup=CleanupConfig(boundary_threshold=0.5))
+    result = correct_depth(scene.raw_depth, scene.normals, everywhere, scene.intrinsics, config)
+    assert result.cleanup.counts["boundary"] == np.count_nonzero(scene.raw_depth > 0)
+    assert result.removal_skipped and np.array_equal(result.cleaned, scene.raw_depth.astype(np.float32))
+    valid = scene.raw_depth > 0
+    np.testing.assert_allclose(result.completed[valid], scene.raw_depth[valid], atol=0.02)
+    with pytest.raises(ValueError, match="no valid pixel"):
+        correct_depth(np.zeros_like(scene.raw_depth), scene.normals, everywhere, scene.intrinsics, config)

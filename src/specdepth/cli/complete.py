@@ -106,7 +106,7 @@ def add_network_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, we
     if weights:
         p.add_argument("--weights", type=Path, default=None,
                        help="network weights (.safetensors or .onnx with its .json card; default: the shipped "
-                            "joint-unet-resnet18)")
+                            "joint network, specdepth/nets/weights/)")
         p.add_argument("--network-scale", default="matched", metavar="S",
                        help="resize the colour before the network: 'matched' (to the training camera's focal "
                             "length; default), 'full' (as is) or a factor")
@@ -183,7 +183,8 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
         "networks": result.networks,
         "removal": None if result.cleanup is None else {
             "pixels_removed": result.cleanup.counts,
-            "boundary_threshold": result.cleanup.boundary_threshold},
+            "boundary_threshold": result.cleanup.boundary_threshold,
+            "skipped": result.removal_skipped},
         "solver": result.completion.report(),
         "timings": {**{k: round(v, 4) for k, v in result.timings.items()}, **report.get("timings", {})},
     }
@@ -256,6 +257,8 @@ def print_summary(report: dict, out_dir: Path) -> None:
     if removal:
         counts = ", ".join(f"{k} {v}" for k, v in removal["pixels_removed"].items())
         console.print(f"removed pixels: {counts}")
+        if removal.get("skipped"):
+            console.print("[yellow]the removal would have left no depth: the raw depth was completed as it is[/yellow]")
     s = report["solver"]
     t = report["timings"]
     console.print(f"solver: {s['method']}, {s['iterations']} iterations, {s['seconds']:.3f} s; "

@@ -51,7 +51,8 @@ class CorrectionConfig:
 @dataclass
 class CorrectionResult:
     """completed: float32 (H, W) metres, every pixel; cleaned: float32 (H, W), the raw depth
-    after removal (0 = none); timings in wall seconds per stage."""
+    after removal (0 = none); timings in wall seconds per stage. ``removal_skipped``: the
+    removal would have left no depth at all, so the raw depth was completed as it is."""
 
     completed: np.ndarray
     cleaned: np.ndarray
@@ -62,6 +63,7 @@ class CorrectionResult:
     boundaries: np.ndarray | None = None  # float32 (H, W)
     networks: dict | None = None  # what predicted them (GuidancePredictor.describe), None = given
     config: CorrectionConfig | None = None  # the config that ran (correct_frame)
+    removal_skipped: bool = False
 
 
 def correct_depth(depth: np.ndarray, normals: np.ndarray, boundaries: np.ndarray, intrinsics: Intrinsics,
@@ -72,20 +74,23 @@ def correct_depth(depth: np.ndarray, normals: np.ndarray, boundaries: np.ndarray
     boundaries: (H, W) probability in [0, 1]; intrinsics: of that resolution.
     """
     t0 = time.perf_counter()
+    if not np.any(depth > 0):
+        raise ValueError("the raw depth has no valid pixel: nothing to complete from")
+    skipped = False
     if config.cleanup is not None:
         cleanup = remove_wrong_depth(depth, normals, boundaries, intrinsics, config.cleanup)
         cleaned = cleanup.depth
+        if not np.any(cleaned > 0):  # a completion from nothing would be worse than the camera's depth
+            cleaned, skipped = depth.astype(np.float32), True
     else:
         cleanup, cleaned = None, depth.astype(np.float32)
-    if not np.any(cleaned > 0):
-        raise ValueError("wrong-depth removal left no depth at all: check the boundary map (is 1 = boundary?)")
     t1 = time.perf_counter()
     completion = complete_depth(cleaned, normals, boundaries, intrinsics, config.weights,
                                 method=config.solver, tol=config.tolerance)
     t2 = time.perf_counter()
     return CorrectionResult(completed=completion.depth, cleaned=cleaned, cleanup=cleanup, completion=completion,
                             timings={"removal": t1 - t0, "optimisation": t2 - t1, "total": t2 - t0},
-                            normals=normals, boundaries=boundaries, config=config)
+                            normals=normals, boundaries=boundaries, config=config, removal_skipped=skipped)
 
 
 def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
