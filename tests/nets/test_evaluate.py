@@ -195,4 +195,4 @@ def test_eval_nets_command_reports_regions_and_reliability(tmp_path, capsys):
     assert out["cleargrasp"]["inside_mask"]["pooled"]["count"] == 64 * 4
     assert out["cleargrasp"]["raw_depth_reliability"]["regions"]["glass"]["labels"]["missing"] == 64 * 2
     printed = capsys.readouterr().err
-    assert "reliability" in printed and "ClearGrasp" in printed and "transparent" in printed
+    assert "unreliable" in printed and "ClearGrasp" in printed and "transparent" in printed

@@ -96,3 +96,20 @@ def test_a_removal_that_leaves_nothing_completes_the_raw_depth():
     np.testing.assert_allclose(result.completed[valid], scene.raw_depth[valid], atol=0.02)
     with pytest.raises(ValueError, match="no valid pixel"):
         correct_depth(np.zeros_like(scene.raw_depth), scene.normals, everywhere, scene.intrinsics, config)
+
+
+def test_the_network_s_own_boundary_threshold_is_the_default(predictor):
+    """The shipped card records the removal threshold chosen on validation scenes; a frame
+    corrected with the network's boundaries uses it, and a configured threshold wins."""
+    from specdepth.depth.cleanup import CleanupConfig
+    from specdepth.pipeline import CorrectionConfig
+
+    threshold = predictor.boundary_threshold
+    assert threshold is not None and 0.0 < threshold < 1.0
+    scene = make_tabletop_scene(160, 96, 4)
+    result = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, predictor=predictor)
+    assert result.cleanup.boundary_threshold == threshold == result.config.cleanup.boundary_threshold
+    mine = CorrectionConfig(cleanup=CleanupConfig(boundary_threshold=0.25))
+    assert correct_frame(scene.color, scene.raw_depth, scene.intrinsics, mine, predictor=predictor).cleanup.boundary_threshold == 0.25
+    given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, normals=scene.normals, boundaries=scene.boundary)
+    assert given.config.cleanup.boundary_threshold is None  # no network: Otsu's, as configured

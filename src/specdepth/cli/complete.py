@@ -84,7 +84,8 @@ def add_correction_options(p: argparse.ArgumentParser, overrides: bool = False) 
                           "on our validation scenes it removed more correct depth than wrong, see README)")
     rem.add_argument("--no-opening", action="store_true", help="skip removal step (c): morphological opening")
     rem.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
-                     help="boundary probability threshold for removal (default: Otsu's threshold)")
+                     help="boundary probability threshold for removal (default: the network's own, from its model card; "
+                          "Otsu's threshold of the map when it has none)")
     rem.add_argument("--max-normal-angle", type=float, default=30.0, metavar="DEG",
                      help="remove depth whose normal differs from the given one by more than this (default 30)")
     rem.add_argument("--opening-size", type=int, default=5, metavar="PX",

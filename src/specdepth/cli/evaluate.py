@@ -36,7 +36,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     deprecated(p, count, "--limit")
     add_network_options(p)
     p.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
-                   help="boundary probability threshold of the removal (default: Otsu's)")
+                   help="boundary probability threshold of the removal (default: the network's own, from its model "
+                        "card; Otsu's when it has none)")
     p.add_argument("--figures", type=int, default=3, metavar="N", help="figures for the first N frames of each dataset (default 3)")
     p.set_defaults(run=run)
 
@@ -111,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     scale = network_scale_arg(args.network_scale)
     compile_kernels()
     predictor = load_guidance(args.weights, scale, args.threads)
+    config = config.for_network_boundaries(predictor.boundary_threshold)
     out_dir = prepare_output_dir(args.output, [], ())
     evaluator = Evaluator(predictor.predict, config, describe=predictor.describe())
     total = sum(len(s.sources) for s in specs)

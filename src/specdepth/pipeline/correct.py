@@ -40,6 +40,14 @@ class CorrectionConfig:
                 "solver": self.solver, "tolerance": self.tolerance,
                 "normals_step_on_predicted": self.normals_step_on_predicted}
 
+    def for_network_boundaries(self, threshold: float | None) -> "CorrectionConfig":
+        """The config that runs on a network's boundary map: its own removal threshold
+        (:attr:`GuidancePredictor.boundary_threshold`, chosen on validation scenes) unless this
+        config sets one; Otsu's when neither does."""
+        if self.cleanup is None or self.cleanup.boundary_threshold is not None or threshold is None:
+            return self
+        return replace(self, cleanup=replace(self.cleanup, boundary_threshold=float(threshold)))
+
     def for_predicted_normals(self) -> "CorrectionConfig":
         """The config that runs when the normals are the network's (step (b) off unless
         ``normals_step_on_predicted``)."""
@@ -102,7 +110,8 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     that size. ``normals`` / ``boundaries`` given as arrays override the networks' (both given:
     no network runs, ``predictor`` may be None). timings: networks, removal, optimisation, total.
     Predicted normals switch removal step (b) off unless ``config.normals_step_on_predicted``
-    (see :class:`CorrectionConfig`); ``result.config`` is the config that ran.
+    (see :class:`CorrectionConfig`); predicted boundaries are thresholded at the network's own
+    threshold unless the config sets one; ``result.config`` is the config that ran.
     """
     t0 = time.perf_counter()
     networks = None
@@ -115,6 +124,8 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
         networks = {**predictor.describe(), "network_size": list(guidance.network_size)}
         if normals is guidance.normals:
             config = config.for_predicted_normals()
+        if boundaries is guidance.boundaries:
+            config = config.for_network_boundaries(predictor.boundary_threshold)
     t1 = time.perf_counter()
     result = correct_depth(depth, normals, boundaries, intrinsics, config)
     result.networks = networks

@@ -27,7 +27,7 @@ from specdepth.nets.card import WEIGHTS_DIR
 #: run by ONNX Runtime (core install, no PyTorch; also much faster than PyTorch on a loaded
 #: machine, docs/pipeline/notes.md). The .safetensors (same weights, float16) runs with
 #: ``--weights``.
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "joint-unet-resnet18.onnx"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "joint-unet-tu-tf_efficientnet_lite0.onnx"
 #: Never shrink the network input below this many pixels on its short side (the U-Net's stride
 #: is 32: fewer than ~64 pixels leave it almost no spatial context).
 MIN_SIDE_PX = 96
@@ -127,6 +127,13 @@ class GuidancePredictor:
         return self.predictor.card.get("name", self.weights.stem)
 
     @property
+    def boundary_threshold(self) -> float | None:
+        """The removal's boundary threshold chosen for this network on validation scenes (model
+        card ``pipeline.boundary_threshold``); None: Otsu's threshold of each map."""
+        value = (self.predictor.card.get("pipeline") or {}).get("boundary_threshold")
+        return None if value is None else float(value)
+
+    @property
     def needs_depth(self) -> bool:
         """True for RGB-D networks (model card input layout "rgbd"): :meth:`predict` needs the raw depth."""
         return self.predictor.layout == "rgbd"
@@ -156,4 +163,5 @@ class GuidancePredictor:
         """What the report records about the networks."""
         return {"weights": str(self.weights), "name": self.name, "backend": self.predictor.backend,
                 "sha256": self.predictor.card.get("sha256"), "scale": self.scale, "input_layout": self.predictor.layout,
+                "boundary_threshold": self.boundary_threshold,
                 "training_fx_px": training_focal_px(self.predictor.card)}
