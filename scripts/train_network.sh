@@ -17,8 +17,8 @@
 #   NAME=RUN            run folder name under WORK_DIR (joint)
 #   ENCODER=E           smp encoder (tu-tf_efficientnet_lite0); PRETRAINED=1|0 (1: ImageNet weights)
 #   INIT=WEIGHTS        start from these weights (train --init) instead of ImageNet / scratch
-#   LAYOUT=rgb|rgbd     network input (rgbd); HEADS=... (confidence,reliability,transparent; empty: none)
-#   RES=S               training crop side in pixels (192); BATCH (8); EPOCHS (8); LR (default of train)
+#   LAYOUT=rgb|rgbd     network input (rgb); HEADS=... (confidence,reliability,transparent; empty: none)
+#   RES=S               training crop side in pixels (192); BATCH (8); EPOCHS (12); LR (default of train)
 #   OBJECT_SHARE=F      share of the normal loss on object pixels (0.5); OBJECT_CROP_P=P (0.5)
 #   DEVICE=cpu|cuda     (cpu); BF16=1 for bfloat16 autocast (GPUs, CPUs with AMX); THREADS=T (torch's default)
 #   TRAIN_ARGS="..."    further `specdepth train joint` flags
@@ -44,11 +44,11 @@ NAME=${NAME:-joint}
 ENCODER=${ENCODER:-tu-tf_efficientnet_lite0}
 PRETRAINED=${PRETRAINED:-1}
 INIT=${INIT:-}
-LAYOUT=${LAYOUT:-rgbd}
+LAYOUT=${LAYOUT:-rgb}
 HEADS=${HEADS-confidence,reliability,transparent}
 RES=${RES:-192}
 BATCH=${BATCH:-8}
-EPOCHS=${EPOCHS:-8}
+EPOCHS=${EPOCHS:-12}
 LR=${LR:-}
 OBJECT_SHARE=${OBJECT_SHARE:-0.5}
 OBJECT_CROP_P=${OBJECT_CROP_P:-0.5}

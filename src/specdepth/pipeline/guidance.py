@@ -1,13 +1,13 @@
 """The networks' stage: colour image (and, for RGB-D networks, the raw depth) -> surface normals,
 boundary probability and the networks' extra maps, at the depth's size.
 
-The shipped networks learned at one image scale: the training camera's focal length in pixels
-(``training.data.settings.camera.fx`` of the model card, 177.8 px at 128²). A D435 colour image at
-424×240 has fx ≈ 307 px, so an object of a given size and distance covers 1.7× more pixels than
-any object the network saw. :func:`network_scale` resizes the colour so that its focal length
-matches the training one ("matched", the default): the network then sees objects at their familiar
-size, and runs on 0.58² = 1/3 of the pixels. The maps are resized back to the depth's size
-(normals renormalised) so every later stage works at the depth's resolution.
+A network learns at one image scale: the training camera's focal length in pixels (the model
+card's ``training.data.settings.camera``: intrinsics, or the generator's camera preset). The
+shipped network learned on crops of D435 424×240 frames (fx 307.5 px), so a 424×240 frame runs
+as it is; :func:`network_scale` resizes other images so that their focal length matches
+("matched", the default) and the network sees objects at their familiar size. The maps are
+resized back to the depth's size (normals renormalised) so every later stage works at the
+depth's resolution.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from specdepth.camera import Intrinsics
 from specdepth.errors import InputError
 from specdepth.nets.card import WEIGHTS_DIR
 
-#: The shipped joint normals + boundary network (``specdepth/nets/weights/``): the ONNX graph,
+#: The shipped joint network (normals, boundary, extra heads; ``specdepth/nets/weights/``): its ONNX graph,
 #: run by ONNX Runtime (core install, no PyTorch; also much faster than PyTorch on a loaded
 #: machine, docs/pipeline/notes.md). The .safetensors (same weights, float16) runs with
 #: ``--weights``.
