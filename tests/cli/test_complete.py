@@ -96,12 +96,13 @@ def frame(tmp_path, frame_dir) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def completed(tmp_path_factory, frame_dir) -> Path:
-    """Output folder of the default run (cleanup on, multigrid), shared by several tests."""
+    """Output folder of a run with the given (exact) maps and the thesis's removal (multigrid),
+    shared by several tests: with its maps given no network runs."""
     out = tmp_path_factory.mktemp("run") / "out"
     files = {n: frame_dir / f for n, f in (("color", "color.png"), ("depth", "depth.png"),
                                             ("intrinsics", "intrinsics.json"), ("normals", "normals.exr"),
                                             ("boundaries", "boundaries.png"))}
-    assert run_quiet(complete_argv(files, out)) == 0
+    assert run_quiet(complete_argv(files, out, "--removal", "thesis")) == 0
     return out
 
 
@@ -145,6 +146,8 @@ def test_report_has_sizes_removal_solver_timings_coverage(completed, scene):
     timings = report["timings"]
     for key in ("read_inputs", "removal", "optimisation", "total", "write_outputs"):
         assert isinstance(timings[key], float) and timings[key] >= 0, key
+    assert report["removal"]["kind"] == "thesis" and report["config"]["removal"] == "thesis"
+    assert report["networks"] is None  # both maps given: no network ran
     removed = report["removal"]["pixels_removed"]
     assert set(removed) == {"boundary", "normal_angle", "opening"}
     cleaned = read_depth(completed / "depth_cleaned.png")
@@ -174,7 +177,7 @@ def test_no_cleanup_keeps_the_wrong_depth(tmp_path, frame, scene, completed, cap
     out = tmp_path / "raw_only"
     assert main(complete_argv(frame, out, "--no-cleanup")) == 0
     report = read_report(out / "report.json")
-    assert report["removal"] is None and report["config"]["cleanup"] is None
+    assert report["removal"] is None and report["config"]["removal"] == "none"
     cleaned = read_depth(out / "depth_cleaned.png")
     np.testing.assert_array_equal(cleaned, read_depth(frame["depth"]))  # nothing removed
     without = rmse_mm(np.load(out / "depth_completed.npy"), scene.depth, scene.reflection_mask)
@@ -188,7 +191,7 @@ def test_depth_scale_reads_a_tenth_of_a_millimetre_png(tmp_path, scene, complete
     raw = cv2.imread(str(files["depth"]), cv2.IMREAD_UNCHANGED)
     assert raw.max() > 1000 * scene.raw_depth.max()  # really 0.1 mm units
     out = tmp_path / "out"
-    assert run_quiet(complete_argv(files, out, "--depth-scale", "0.0001")) == 0
+    assert run_quiet(complete_argv(files, out, "--depth-scale", "0.0001", "--removal", "thesis")) == 0
     assert read_report(out / "report.json")["depth_scale_m_per_unit"] == 0.0001
     depth = np.load(out / "depth_completed.npy")
     assert np.abs(depth - np.load(completed / "depth_completed.npy")).max() < 0.001  # measured 0.0 mm
@@ -336,7 +339,7 @@ def test_intrinsics_of_another_resolution_offer_scaling(tmp_path, frame, scene, 
     assert "--scale-intrinsics" in line and "384x224" in line
     assert_no_output(out, tmp_path)
 
-    assert main(complete_argv(files, out, "--scale-intrinsics")) == 0
+    assert main(complete_argv(files, out, "--scale-intrinsics", "--removal", "thesis")) == 0
     report = read_report(out / "report.json")
     for key, value in scene.intrinsics.to_dict().items():
         assert report["intrinsics"][key] == pytest.approx(value, abs=1e-9), key
@@ -403,7 +406,8 @@ def test_hole_region_no_observed_depth_reaches_is_written_as_no_depth(tmp_path):
     depth."""
     scene = make_tabletop_scene(160, 96, 0)
     out = tmp_path / "out"
-    assert run_quiet(complete_argv(write_frame(tmp_path / "in", scene), out)) == 0
+    assert run_quiet(complete_argv(write_frame(tmp_path / "in", scene), out, "--removal", "thesis",
+                                   "--no-island-fill")) == 0
     cleaned = read_depth(out / "depth_cleaned.png")
     unobserved = np.zeros(scene.depth.shape, bool)
     for i in np.unique(scene.object_mask[scene.object_mask > 0]):
@@ -418,3 +422,9 @@ def test_hole_region_no_observed_depth_reaches_is_written_as_no_depth(tmp_path):
     points, _ = read_point_cloud_ply(out / "cloud.ply")
     assert len(points) == int(np.count_nonzero(npy > 0)) and (points[:, 2] > 0).all()
     assert read_report(out / "report.json")["coverage"]["completed"] == pytest.approx(np.mean(npy > 0))
+    # the default fills such regions from their surroundings instead: no pixel without depth
+    filled = tmp_path / "filled"
+    assert run_quiet(complete_argv(write_frame(tmp_path / "in2", scene), filled, "--removal", "thesis")) == 0
+    depth = np.load(filled / "depth_completed.npy")
+    assert (depth > 0).all() and read_report(filled / "report.json")["solver"]["unanchored_filled"] is True
+    assert rmse_mm(depth, scene.depth, unobserved) < 0.2 * rmse_mm(npy, scene.depth, unobserved)

@@ -19,7 +19,7 @@ def test_multigrid_matches_exact_minimiser(kind, noisy, seed):
     """Seed 4 has a 15-pixel cluster of boundary pixels held only by weak couplings: with a
     residual of 1e-11 it was still 8 mm off until every island got its exact sub-solve."""
     case = make_solver_case(kind, 212, 120, seed, noisy=noisy)
-    fast = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics)
+    fast = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, fill_unanchored=False)
     exact = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, method="direct")
     holes = ~case.observed
     assert fast.converged
@@ -32,7 +32,7 @@ def test_isolated_object_in_a_large_hole_is_not_left_behind():
     tied to the rest only by the weak smoothness term; CG finds that mode late."""
     case = make_solver_case("large_hole", 424, 240, 0)
     exact = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, method="direct")
-    fast = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics)
+    fast = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, fill_unanchored=False)
     assert _hole_rmse(fast.depth, exact.depth, ~case.observed) <= 0.5e-3
     # the object is reported as unanchored: inside the hole and outlined by its boundary
     assert fast.unanchored.sum() > 500 and not fast.unanchored[case.observed].any()
@@ -75,3 +75,21 @@ def test_refuses_an_empty_depth_map():
     case = make_solver_case("holes", 32, 24, 0)
     with pytest.raises(ValueError, match="no observed pixel"):
         complete_depth(np.zeros_like(case.depth_observed), case.normals, case.boundary, case.intrinsics)
+
+
+def test_a_region_cut_off_by_boundaries_is_filled_from_its_surroundings():
+    """An object outlined by its boundary inside a large hole: the energy alone shrinks it to ~0 m;
+    the fill takes the boundary-free energy's depth given its surroundings (measured: 0.38 m
+    truth, 0.43 m filled, mean error 51 mm against 380 mm)."""
+    case = make_solver_case("large_hole", 424, 240, 0)
+    left = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics, fill_unanchored=False)
+    filled = complete_depth(case.depth_observed, case.normals, case.boundary, case.intrinsics)
+    region = left.unanchored
+    assert region.sum() > 500 and filled.unanchored_filled and not left.unanchored_filled
+    assert np.abs(left.depth[region]).max() < 0.01  # pulled to 0 m
+    error = np.abs(filled.depth[region] - case.truth[region])
+    assert error.mean() < 0.08 and error.max() < 0.12
+    # nothing outside the islands changes
+    outside = ~filled.unanchored & case.observed
+    assert np.abs(filled.depth[outside] - left.depth[outside]).max() < 1e-4
+    assert filled.report()["unanchored_filled"] is True

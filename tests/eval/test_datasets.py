@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import json
+
 import cv2
 import numpy as np
 import pytest
 
 from specdepth.errors import InputError
-from specdepth.eval.datasets import (SPECULAR_MAX_ROUGHNESS, cleargrasp_sources, generator_sources, is_specular,
-                                     write_analytic_sample)
+from specdepth.eval.datasets import REGIONS, cleargrasp_sources, generator_sources, write_analytic_sample
 from specdepth.io import write_color, write_exr
 from specdepth.scene.analytic import make_tabletop_scene
 
@@ -22,26 +23,48 @@ def scene():
     return make_tabletop_scene(160, 96, seed=1)
 
 
-def test_generator_frame_regions(tmp_path, scene):
-    write_analytic_sample(tmp_path / "000000", scene)
+@pytest.fixture(scope="module")
+def mixed():
+    """Seed 3: two shiny objects (a mirror box, a glossy sphere: specular) and a matte one (diffuse)."""
+    scene = make_tabletop_scene(160, 96, seed=3)
+    assert [o["shiny"] for o in scene.objects] == [True, True, False]
+    return scene
+
+
+def test_generator_frame_regions(tmp_path, mixed):
+    write_analytic_sample(tmp_path / "000000", mixed)
     (source,) = generator_sources(tmp_path)
     frame = source.load()
     assert (source.dataset, source.name) == (tmp_path.name, "000000")
-    np.testing.assert_array_equal(frame.raw, scene.raw_depth)  # millimetre PNG round trip is exact
-    np.testing.assert_array_equal(frame.truth, scene.depth)
-    np.testing.assert_array_equal(frame.regions["all"], scene.depth > 0)
-    np.testing.assert_array_equal(frame.regions["objects"], scene.object_mask > 0)
-    np.testing.assert_array_equal(frame.regions["specular"], scene.specular_mask)
-    np.testing.assert_array_equal(frame.regions["holes"], scene.hole_mask)
-    assert frame.regions["specular"].any()
-    np.testing.assert_array_equal(frame.true_boundaries > 0.5, scene.boundary > 0.5)
-    assert frame.intrinsics == scene.intrinsics
+    assert tuple(frame.regions) == REGIONS
+    np.testing.assert_array_equal(frame.raw, mixed.raw_depth)  # millimetre PNG round trip is exact
+    np.testing.assert_array_equal(frame.truth, mixed.depth)
+    np.testing.assert_array_equal(frame.regions["all"], mixed.depth > 0)
+    np.testing.assert_array_equal(frame.regions["objects"], mixed.object_mask > 0)
+    np.testing.assert_array_equal(frame.regions["specular"], mixed.specular_mask)
+    np.testing.assert_array_equal(frame.regions["diffuse"], (mixed.object_mask > 0) & ~mixed.specular_mask)
+    assert not frame.regions["transparent"].any()
+    np.testing.assert_array_equal(frame.regions["holes"], mixed.hole_mask)
+    assert frame.regions["specular"].sum() == 506 and frame.regions["diffuse"].sum() == 831 - 506
+    assert frame.info == {"objects": 3, "diffuse_objects": 1, "specular_objects": 2, "transparent_objects": 0}
+    np.testing.assert_array_equal(frame.true_boundaries > 0.5, mixed.boundary > 0.5)
+    assert frame.intrinsics == mixed.intrinsics
 
 
-def test_is_specular_threshold():
-    assert is_specular({"roughness": SPECULAR_MAX_ROUGHNESS})
-    assert not is_specular({"roughness": SPECULAR_MAX_ROUGHNESS + 0.01, "metallic": 1.0})
-    assert is_specular({"roughness": 0.02, "metallic": 0.0})
+def test_old_sample_derives_the_classes_with_the_truth_rule(tmp_path, mixed):
+    """A sample made before material_class.png existed still loads: its classes come from the mask
+    and scene.json by specdepth.truth.material_class (here the matte object made glass)."""
+    folder = write_analytic_sample(tmp_path / "000000", mixed)
+    (folder / "material_class.png").unlink()
+    scene = json.loads((folder / "scene.json").read_text())
+    scene["objects"][2]["material"]["transmission"] = 1.0
+    (folder / "scene.json").write_text(json.dumps(scene))
+    frame = generator_sources(tmp_path)[0].load()
+    matte = (mixed.object_mask == 3) & (mixed.depth > 0)
+    np.testing.assert_array_equal(frame.regions["transparent"], matte)
+    np.testing.assert_array_equal(frame.regions["specular"], mixed.specular_mask)
+    assert not frame.regions["diffuse"].any()
+    assert frame.info["transparent_objects"] == 1 and frame.info["diffuse_objects"] == 0
 
 
 def test_generator_bad_input(tmp_path, scene):
@@ -80,7 +103,8 @@ def test_cleargrasp_frame(tmp_path, scene):
     assert frame.name == "000000007"
     np.testing.assert_allclose(frame.raw, scene.raw_depth)
     np.testing.assert_array_equal(frame.regions["objects"], scene.object_mask > 0)
-    np.testing.assert_array_equal(frame.regions["specular"], frame.regions["objects"])
+    np.testing.assert_array_equal(frame.regions["transparent"], frame.regions["objects"])  # every glass
+    assert not frame.regions["diffuse"].any() and not frame.regions["specular"].any()
     np.testing.assert_array_equal(frame.regions["holes"], scene.hole_mask)
     # no normals file: zero normals (no normal term); boundaries from the truth's discontinuities
     assert not frame.true_normals.any() and frame.info["true_normals"] is False

@@ -32,7 +32,17 @@ class TrueGuidance:
     def __call__(self, color, intrinsics, raw_depth):
         self.calls += 1
         frame = next(f for f in self.frames.values() if f.color is color or np.array_equal(f.color, color))
-        return Guidance(frame.true_normals, frame.true_boundaries, (intrinsics.width, intrinsics.height), 0.0)
+        return Guidance(frame.true_normals, frame.true_boundaries, (intrinsics.width, intrinsics.height), 0.0,
+                        extras=oracle_extras(frame))
+
+
+def oracle_extras(frame) -> dict:
+    """The learned removal's heads as a perfect network would give them: reliability 1 where the
+    raw depth is missing or > 10 mm off, no transparent pixel, confident normals."""
+    wrong = ~(frame.raw > 0) | (np.abs(frame.raw - frame.truth) > 0.010)
+    shape = frame.raw.shape
+    return {"reliability": wrong.astype(np.float32), "transparent": np.zeros(shape, np.float32),
+            "confidence": np.full(shape, 50.0, np.float32)}
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +65,8 @@ def evaluation(frame):
 
 def test_metrics_of_the_truth_are_exact(frame):
     m = region_metrics(frame.truth, frame, sparse=False)
-    for region in REGIONS:
+    assert not frame.regions["transparent"].any() and m["transparent"]["count"] == 0  # no glass here
+    for region in (r for r in REGIONS if r != "transparent"):
         assert m[region]["rmse"] == 0.0 and m[region]["mae"] == 0.0 and m[region]["rel"] == 0.0
         assert m[region]["delta_1.05"] == 100.0 and m[region]["coverage"] == 1.0
         assert m[region]["count"] == m[region]["pixels"] == frame.regions[region].sum()
@@ -72,6 +83,24 @@ def test_sparse_and_dense_scoring(frame):
     assert negative["all"]["delta_1.25"] == 0.0 and negative["all"]["coverage"] == 0.0
 
 
+def test_preservation_per_region(frame):
+    """raw_right = the region's raw pixels within 10 mm of the truth (the analytic scene's own
+    wrong mask says which are not); a map that keeps the raw depth keeps them all."""
+    scene = make_tabletop_scene(WIDTH, HEIGHT, SEED)
+    from specdepth.eval.baselines import nearest_fill
+
+    filled = region_metrics(nearest_fill(frame.raw), frame, sparse=False)
+    shifted = region_metrics(np.where(frame.raw > 0, frame.raw + 0.006, 0.0), frame, sparse=False)
+    raw = region_metrics(frame.raw, frame, sparse=True)
+    for region in REGIONS:
+        right = int((frame.regions[region] & (scene.raw_depth > 0) & ~scene.wrong_mask).sum())
+        assert raw[region]["raw_right"] == raw[region]["raw_kept"] == right, region
+        assert filled[region]["raw_right"] == filled[region]["raw_kept"] == right, region
+        assert shifted[region]["raw_right"] == right and shifted[region]["raw_kept"] == 0, region
+    assert raw["objects"]["raw_right"] > 100 and raw["holes"]["raw_right"] == 0
+    assert raw["specular"]["raw_right"] + raw["diffuse"]["raw_right"] == raw["objects"]["raw_right"]
+
+
 def test_every_method_and_region(evaluation, frame):
     assert set(evaluation.metrics) == set(METHOD_KEYS)
     for key, regions in evaluation.metrics.items():
@@ -84,22 +113,23 @@ def test_every_method_and_region(evaluation, frame):
 
 
 def test_pipeline_beats_the_baselines_on_objects(evaluation):
-    """With exact guidance and all three removal steps (the oracle; here also "+ normal removal",
-    whose "predicted" guidance is the truth too) the pipeline halves every baseline's error."""
+    """With exact guidance (here the "predicted" guidance is the truth too, with a perfect
+    reliability head) both removals halve every baseline's error on the objects."""
     rmse = {k: v["objects"]["rmse"] for k, v in evaluation.metrics.items()}
-    for method in ("oracle", "with_normal_removal"):
+    for method in ("oracle", "oracle_thesis", "full"):
         for baseline in ("raw", "telea", "nearest", "joint_bilateral", "zhang_funkhouser"):
             assert rmse[method] < 0.5 * rmse[baseline], (method, baseline, rmse)
     # the removal is what helps: the same guidance without it keeps the mirrored depth
     spec = {k: v["specular"]["delta_1.05"] for k, v in evaluation.metrics.items()}
     assert spec["oracle"] > spec["oracle_no_removal"] + 5.0
-    # the shipped default skips step (b) with predicted normals: it keeps the mirrored patch
-    assert spec["full"] < spec["with_normal_removal"]
+    # the thesis's removal without step (b) keeps the mirrored patch; a reliable head drops it
+    assert spec["full"] > spec["thesis"] + 5.0
+    assert spec["thesis"] < spec["thesis_all_steps"]
 
 
 def test_removal_takes_wrong_depth(evaluation, frame):
-    assert set(evaluation.removal) == {"full", "with_normal_removal", "oracle"}
-    objects = evaluation.removal["oracle"]["objects"]
+    assert set(evaluation.removal) == {"full", "thesis", "thesis_all_steps", "oracle", "oracle_thesis"}
+    objects = evaluation.removal["oracle_thesis"]["objects"]
     counts = objects["any"]
     assert counts["wrong"] > 100  # the mirrored patch
     assert counts["removed_wrong"] >= 0.9 * counts["wrong"]
@@ -107,6 +137,9 @@ def test_removal_takes_wrong_depth(evaluation, frame):
     has_depth = (frame.raw > 0) & frame.regions["objects"]
     assert counts["removed_wrong"] / counts["removed"] > 1.5 * counts["wrong"] / has_depth.sum()
     assert counts["removed"] <= sum(objects[s]["removed"] for s in ("boundary", "normal_angle", "opening"))
+    # a reliability of 1 on exactly the wrong pixels drops exactly them
+    learned = evaluation.removal["oracle"]["objects"]["dropped"]
+    assert learned["removed"] == learned["removed_wrong"] == learned["wrong"] == counts["wrong"]
 
 
 def test_aggregate_means_over_frames_where_evaluated(evaluation):
@@ -121,26 +154,83 @@ def test_aggregate_means_over_frames_where_evaluated(evaluation):
     assert out["raw"]["holes"]["frames"] == 2 and out["raw"]["holes"]["coverage"] == 0.0
 
 
-def _fake(rmse: dict, delta: float = 95.0) -> dict:
-    return {"kind": "generator", "size": [424, 240], "timings": {"full": {"total": 0.1}},
-            "metrics": {k: {"objects": {"rmse": rmse.get(k, 1.0), "delta_1.05": delta}} for k in METHOD_KEYS}}
+def test_aggregate_pools_the_preservation_counts(frame):
+    """Counts summed over frames, then divided; NaN where no raw pixel was right. (Per-frame
+    metrics of two maps only: no pipeline run.)"""
+    from specdepth.eval.baselines import nearest_fill
+
+    shifted = np.where(frame.raw > 0, frame.raw + 0.006, 0.0)
+    a = {"raw": region_metrics(frame.raw, frame, sparse=True), "full": region_metrics(shifted, frame, sparse=False)}
+    b = json.loads(json.dumps(a, default=float).replace("NaN", "null"))  # as read back from the cache
+    b["full"] = json.loads(json.dumps(region_metrics(nearest_fill(frame.raw), frame, sparse=False), default=float)
+                           .replace("NaN", "null"))
+    right = a["raw"]["objects"]["raw_right"]
+    out = aggregate([a, b])
+    assert right > 100
+    assert (out["full"]["objects"]["raw_right"], out["full"]["objects"]["raw_kept"]) == (2 * right, right)
+    assert out["full"]["objects"]["preserved"] == 0.5  # frame a kept none, frame b all
+    assert out["raw"]["objects"]["preserved"] == 1.0
+    assert math.isnan(out["full"]["holes"]["preserved"]) and out["full"]["holes"]["raw_right"] == 0
+    assert out["telea"]["objects"]["raw_right"] == 0 and math.isnan(out["telea"]["objects"]["preserved"])
 
 
-def test_targets():
-    rows = check_targets({"a": _fake({"full": 0.010, "zhang_funkhouser": 0.020, "raw": 0.012}),
-                          "b": _fake({"full": 0.015, "zhang_funkhouser": 0.020, "telea": 0.014}, delta=80.0)})
-    met = {(r["dataset"], r["target"].split(" (")[0]): r["met"] for r in rows}
-    assert met[("a", "object RMSE ≥ 30 % below Zhang & Funkhouser")] is True
-    assert met[("a", "object RMSE below every baseline")] is True
-    assert met[("a", "object δ1.05 ≥ 90 %")] is True
-    assert met[("b", "object RMSE ≥ 30 % below Zhang & Funkhouser")] is False  # 25 %
-    assert met[("b", "object RMSE below every baseline")] is False  # Telea is better
-    assert met[("b", "object δ1.05 ≥ 90 %")] is False
-    assert met[("a", "total latency at 424x240 ≤ 0.15 s")] is True
-    best = next(r for r in rows if r["dataset"] == "b" and r["target"] == "object RMSE below every baseline")
-    assert best["best_baseline"] == "telea"
-    real = check_targets({"cg": dict(_fake({"full": 0.02, "telea": 0.03}), kind="cleargrasp", size=[64, 48])})
-    assert [(r["target"], r["met"]) for r in real] == [("object RMSE below Telea inpainting", True)]
+def _fake(rmse: dict, delta: float = 95.0, preserved: float = 0.995, kind: str = "generator", size=(424, 240),
+          total: float = 0.09, per_frame: dict | None = None) -> dict:
+    """A dataset of run_suite's result: object aggregates (RMSE per method, default 1 m) and
+    per-frame object RMSE."""
+    return {"kind": kind, "size": list(size), "timings": {"full": {"total": total}},
+            "metrics": {k: {"objects": {"rmse": rmse.get(k, 1.0), "delta_1.05": delta, "preserved": preserved}}
+                        for k in METHOD_KEYS},
+            "per_frame_object_rmse": per_frame or {}}
+
+
+def _met(rows: list[dict]) -> dict:
+    return {(r["dataset"], r["target"].split(" (")[0]): r for r in rows}
+
+
+def test_generator_targets():
+    rows = _met(check_targets({"a": _fake({"full": 0.010, "zhang_funkhouser": 0.020}),
+                               "b": _fake({"full": 0.015, "zhang_funkhouser": 0.020}, delta=80.0, preserved=0.98,
+                                          total=0.12)}))
+    reduction = rows[("a", "object RMSE ≥ 30 % below Zhang & Funkhouser")]
+    assert reduction["met"] is True and reduction["value"] == pytest.approx(0.5) and reduction["unit"] == "fraction"
+    assert rows[("b", "object RMSE ≥ 30 % below Zhang & Funkhouser")]["value"] == pytest.approx(0.25)
+    assert rows[("b", "object RMSE ≥ 30 % below Zhang & Funkhouser")]["met"] is False
+    assert rows[("a", "object δ1.05 ≥ 90 %")]["met"] is True and rows[("b", "object δ1.05 ≥ 90 %")]["met"] is False
+    keep = "object pixels the camera had right kept ≥ 99 %"
+    assert rows[("a", keep)]["met"] is True and rows[("b", keep)]["met"] is False
+    assert rows[("a", keep)]["required"] == 0.99
+    latency = "total latency at 424x240 ≤ 0.1 s"
+    assert rows[("a", latency)]["met"] is True and rows[("b", latency)]["met"] is False
+    assert "during the evaluation, not the benchmark" in rows[("a", latency)]["target"]
+    assert not any("every frame" in t or "39 mm" in t for _, t in rows)
+
+
+def test_cleargrasp_targets_need_every_frame():
+    """Three frames; in 002 the pipeline beats Telea but not Zhang & Funkhouser: 2 of 3 won."""
+    per_frame = {"000": {"full": 0.030, "telea": 0.050, "zhang_funkhouser": 0.040},
+                 "001": {"full": 0.020, "telea": 0.050, "zhang_funkhouser": 0.030},
+                 "002": {"full": 0.036, "telea": 0.050, "zhang_funkhouser": 0.035},
+                 "003": {"full": None, "telea": None, "zhang_funkhouser": None}}  # no object pixels: not counted
+    mean = (0.030 + 0.020 + 0.036) / 3  # 28.7 mm
+    rows = check_targets({"cg": _fake({"full": mean}, kind="cleargrasp", size=(1280, 720), total=0.7,
+                                      per_frame=per_frame)})
+    by = _met(rows)
+    every = by[("cg", "object RMSE below Telea and Zhang & Funkhouser on every frame")]
+    assert (every["value"], every["required"], every["unit"], every["met"]) == (2, 3, "frames", False)
+    assert every["frames_lost"] == ["002"]
+    assert by[("cg", "mean object RMSE ≤ 39 mm")]["met"] is True
+    stretch = by[("cg", "mean object RMSE ≤ 29 mm")]
+    assert stretch["stretch"] is True and stretch["met"] is True and stretch["required"] == 0.029
+    assert by[("cg", "object pixels the camera had right kept ≥ 99 %")]["met"] is True
+    assert by[("cg", "total latency at 1280x720 ≤ 0.6 s")]["met"] is False
+    assert not any("Zhang & Funkhouser" in t and "30 %" in t for _, t in by)
+    for row in rows:
+        assert {"dataset", "target", "value", "required", "unit", "met"} <= set(row)
+    per_frame["002"]["full"] = 0.034
+    won = _met(check_targets({"cg": _fake({"full": 0.045}, kind="cleargrasp", per_frame=per_frame)}))
+    assert won[("cg", "object RMSE below Telea and Zhang & Funkhouser on every frame")]["met"] is True
+    assert won[("cg", "mean object RMSE ≤ 39 mm")]["met"] is False
 
 
 def test_suite_writes_the_report_and_resumes(tmp_path, dataset):
@@ -157,9 +247,18 @@ def test_suite_writes_the_report_and_resumes(tmp_path, dataset):
     assert set(ds["metrics"]) == set(METHOD_KEYS)
     assert ds["metrics"]["full"]["objects"]["rmse"] == result["datasets"]["analytic"]["metrics"]["full"]["objects"]["rmse"]
     report = (tmp_path / "report.md").read_text()
-    for label in ("Telea inpainting", "Zhang & Funkhouser", "full + normal removal", "oracle full", "object pixels",
+    for label in ("Telea inpainting", "Zhang & Funkhouser", "thesis removal, 3 steps", "oracle learned", "object pixels",
                   "specular-object pixels", "holes in the raw depth", "## Targets", "what the removal took"):
         assert label in report, label
+    for label in ("## Never worse where the camera was right", "### analytic: object RMSE per frame [mm]",
+                  "| method | 000000 | 000001 | mean |", "No transparent-object pixels in analytic",
+                  "learned (shipped default)"):
+        assert label in report, label
+    full = ds["metrics"]["full"]["objects"]
+    assert full["preserved"] == pytest.approx(full["raw_kept"] / full["raw_right"], rel=1e-5)
+    assert ds["metrics"]["raw"]["objects"]["preserved"] == 1.0
+    first = next(line for line in report.splitlines() if line.startswith("| raw depth |"))
+    assert first == "| raw depth | 100.00 | 100.00 |"  # the preservation table comes first
     figures = sorted((tmp_path / "figures").iterdir())
     assert [p.name for p in figures] == ["analytic-000000-comparison.png", "analytic-000000-errors.png"]
     assert all(20_000 < p.stat().st_size < 300_000 for p in figures)

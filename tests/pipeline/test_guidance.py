@@ -69,15 +69,34 @@ def test_predicted_normals_skip_step_b_unless_asked(predictor):
     from specdepth.pipeline import CorrectionConfig
 
     scene = make_tabletop_scene(160, 96, 4)
-    default = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, predictor=predictor)
+    thesis_config = CorrectionConfig(removal="thesis")
+    default = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, thesis_config, predictor=predictor)
     assert default.cleanup.counts["normal_angle"] == 0 and not default.config.cleanup.remove_normal_disagreement
     assert set(default.timings) == {"networks", "removal", "optimisation", "total"}
     thesis = correct_frame(scene.color, scene.raw_depth, scene.intrinsics,
-                           replace(CorrectionConfig(), normals_step_on_predicted=True), predictor=predictor)
+                           replace(thesis_config, normals_step_on_predicted=True), predictor=predictor)
     assert thesis.cleanup.counts["normal_angle"] > 0
-    given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, normals=scene.normals,
+    given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, thesis_config, normals=scene.normals,
                           boundaries=scene.boundary)  # given normals: step (b) as configured, no network
     assert given.networks is None and given.config.cleanup.remove_normal_disagreement
+
+
+def test_the_learned_removal_is_the_default_and_reads_the_heads(predictor):
+    """The default weights every raw pixel by the networks' confidences: no pixel is removed
+    outright unless its data weight is 0, the report says what ran; without a predictor the
+    learned removal has nothing to read its confidences from."""
+    scene = make_tabletop_scene(160, 96, 4)
+    result = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, predictor=predictor)
+    assert result.config.removal == "learned" and result.cleanup is None
+    c = result.confidences
+    assert c.data.shape == scene.raw_depth.shape and 0.0 <= c.data.min() and c.data.max() <= 1.0
+    assert np.array_equal(result.cleaned > 0, (scene.raw_depth > 0) & ~c.dropped)
+    report = result.report()
+    assert report["removal"]["kind"] == "learned" and report["removal"]["pixels_dropped"] == int(c.dropped.sum())
+    assert report["config"]["removal"] == "learned" and report["networks"]["name"]
+    assert set(report) == {"config", "networks", "removal", "solver", "timings"}
+    with pytest.raises(ValueError, match="needs a predictor"):
+        correct_frame(scene.color, scene.raw_depth, scene.intrinsics, normals=scene.normals, boundaries=scene.boundary)
 
 
 def test_a_removal_that_leaves_nothing_completes_the_raw_depth():
@@ -88,7 +107,7 @@ def test_a_removal_that_leaves_nothing_completes_the_raw_depth():
 
     scene = make_tabletop_scene(96, 64, 5)
     everywhere = np.ones(scene.depth.shape, np.float32)
-    config = CorrectionConfig(cleanup=CleanupConfig(boundary_threshold=0.5))
+    config = CorrectionConfig(removal="thesis", cleanup=CleanupConfig(boundary_threshold=0.5))
     result = correct_depth(scene.raw_depth, scene.normals, everywhere, scene.intrinsics, config)
     assert result.cleanup.counts["boundary"] == np.count_nonzero(scene.raw_depth > 0)
     assert result.removal_skipped and np.array_equal(result.cleaned, scene.raw_depth.astype(np.float32))
@@ -107,9 +126,11 @@ def test_the_network_s_own_boundary_threshold_is_the_default(predictor):
     threshold = predictor.boundary_threshold
     assert threshold is not None and 0.0 < threshold < 1.0
     scene = make_tabletop_scene(160, 96, 4)
-    result = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, predictor=predictor)
+    thesis = CorrectionConfig(removal="thesis")
+    result = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, thesis, predictor=predictor)
     assert result.cleanup.boundary_threshold == threshold == result.config.cleanup.boundary_threshold
-    mine = CorrectionConfig(cleanup=CleanupConfig(boundary_threshold=0.25))
+    mine = CorrectionConfig(removal="thesis", cleanup=CleanupConfig(boundary_threshold=0.25))
     assert correct_frame(scene.color, scene.raw_depth, scene.intrinsics, mine, predictor=predictor).cleanup.boundary_threshold == 0.25
-    given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, normals=scene.normals, boundaries=scene.boundary)
+    given = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, thesis, normals=scene.normals,
+                          boundaries=scene.boundary)
     assert given.config.cleanup.boundary_threshold is None  # no network: Otsu's, as configured

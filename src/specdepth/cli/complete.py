@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from specdepth.cli.options import deprecated
+
+REMOVAL_CHOICES = ("learned", "thesis", "none")  # specdepth.pipeline.correct.REMOVALS, without importing it
 from specdepth.extras import require_extra
 from specdepth.errors import InputError
 
@@ -18,7 +20,7 @@ if TYPE_CHECKING:
 
     from specdepth.camera import Intrinsics
     from specdepth.cli.frame_sources import FrameFolder
-    from specdepth.pipeline import CorrectionConfig, GuidancePredictor
+    from specdepth.pipeline import CorrectionConfig, CorrectionResult, GuidancePredictor
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -75,8 +77,15 @@ def add_correction_options(p: argparse.ArgumentParser, overrides: bool = False) 
                               "network's")
     add_network_options(net)
     rem = p.add_argument_group("wrong-depth removal")
-    rem.add_argument("--no-cleanup", action="store_true", help="skip wrong-depth removal (complete the raw depth as is)")
-    rem.add_argument("--no-boundary-removal", action="store_true", help="skip removal step (a): depth on boundaries")
+    rem.add_argument("--removal", choices=REMOVAL_CHOICES, default="learned",
+                     help="learned (default): weight each raw pixel and each normal by the networks' confidences "
+                          "(reliability, transparent mask, normal confidence) instead of removing any; thesis: the "
+                          "thesis's yes/no removal (steps (a)-(c) below); none: complete the raw depth as it is")
+    rem.add_argument("--no-cleanup", action="store_true", help="the same as --removal none")
+    rem.add_argument("--no-island-fill", action="store_true",
+                     help="leave regions that no raw depth reaches to the energy (which shrinks them towards 0 m) "
+                          "instead of filling them from the completion without boundaries")
+    rem.add_argument("--no-boundary-removal", action="store_true", help="--removal thesis: skip step (a), depth on boundaries")
     rem.add_argument("--no-normal-removal", action="store_true",
                      help="skip removal step (b), normal disagreement, also with normals given by --normals")
     rem.add_argument("--normal-removal-on-predicted", action="store_true",
@@ -123,7 +132,7 @@ def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
     if args.solver not in METHODS:
         raise InputError(f"--solver must be one of {', '.join(METHODS)}, got {args.solver!r}")
     try:
-        cleanup = None if args.no_cleanup else CleanupConfig(
+        cleanup = CleanupConfig(
             remove_boundaries=not args.no_boundary_removal, boundary_threshold=args.boundary_threshold,
             remove_normal_disagreement=not args.no_normal_removal, max_normal_angle_deg=args.max_normal_angle,
             opening=not args.no_opening, opening_diameter_px=args.opening_size)
@@ -142,8 +151,12 @@ def config_from_args(args: argparse.Namespace) -> CorrectionConfig:
     weights = CompletionWeights(data=args.lambda_data, smoothness=args.lambda_smooth, normal=args.lambda_normal)
     if not 0 < args.tolerance < 1:
         raise InputError(f"--tolerance must be between 0 and 1, got {args.tolerance}")
-    return CorrectionConfig(cleanup=cleanup, weights=weights, solver=args.solver, tolerance=args.tolerance,
-                            normals_step_on_predicted=args.normal_removal_on_predicted)
+    if args.no_cleanup and args.removal not in ("learned", "none"):
+        raise InputError(f"--no-cleanup means --removal none; it contradicts --removal {args.removal}")
+    removal = "none" if args.no_cleanup else args.removal
+    return CorrectionConfig(removal=removal, cleanup=cleanup, weights=weights, solver=args.solver,
+                            tolerance=args.tolerance, normals_step_on_predicted=args.normal_removal_on_predicted,
+                            fill_unanchored=not args.no_island_fill)
 
 
 def network_scale_arg(text: str) -> str | float:
@@ -162,12 +175,10 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
     """Correct one frame already in memory and write its output folder; returns the report.
 
     color uint8 (H, W, 3) RGB aligned with depth (H, W) metres; ``report`` holds what the caller
-    knows about the inputs and is completed here (config, removal, solver, timings, coverage).
+    knows about the inputs and is completed here (:meth:`CorrectionResult.report`, coverage).
     """
-    from specdepth import __version__
     from specdepth.cli.console import stage
     from specdepth.pipeline import correct_frame
-    from specdepth.pipeline.outputs import write_frame_outputs
 
     message = f"correcting {depth.shape[1]}x{depth.shape[0]} depth ({config.solver} solver)"
     with stage(message) if not quiet else nullcontext():
@@ -175,20 +186,21 @@ def correct_and_write(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsi
             result = correct_frame(color, depth, intrinsics, config, predictor, normals, boundaries)
         except ValueError as err:
             raise InputError(f"{source}: {err}") from None
-    report = {
-        "specdepth_version": __version__,
-        **report,
-        "size": {"width": depth.shape[1], "height": depth.shape[0]},
-        "intrinsics": intrinsics.to_dict(),
-        "config": result.config.to_dict(),
-        "networks": result.networks,
-        "removal": None if result.cleanup is None else {
-            "pixels_removed": result.cleanup.counts,
-            "boundary_threshold": result.cleanup.boundary_threshold,
-            "skipped": result.removal_skipped},
-        "solver": result.completion.report(),
-        "timings": {**{k: round(v, 4) for k, v in result.timings.items()}, **report.get("timings", {})},
-    }
+    return write_corrected(result, color, depth, intrinsics, out_dir, report, truth, quiet)
+
+
+def write_corrected(result: CorrectionResult, color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                    out_dir: Path, report: dict, truth: np.ndarray | None = None, quiet: bool = False) -> dict:
+    """Write the output folder of a corrected frame (``result`` of :func:`specdepth.pipeline.correct_frame`
+    on ``depth``); returns the report as written."""
+    from specdepth import __version__
+    from specdepth.cli.console import stage
+    from specdepth.pipeline.outputs import write_frame_outputs
+
+    record = result.report()
+    report = {"specdepth_version": __version__, **report,
+              "size": {"width": depth.shape[1], "height": depth.shape[0]}, "intrinsics": intrinsics.to_dict(),
+              **record, "timings": {**record["timings"], **report.get("timings", {})}}
     with stage("writing outputs") if not quiet else nullcontext():  # the report is the last file written
         return write_frame_outputs(out_dir, color, depth, result, intrinsics, report, truth=truth)
 
@@ -241,13 +253,17 @@ def compile_kernels() -> None:
         _kernels.warm_up()
 
 
-def load_guidance(weights: Path | None = None, scale: str | float = "matched",
-                  threads: int | None = None) -> GuidancePredictor:
+def load_guidance(weights: Path | None = None, scale: str | float = "matched", threads: int | None = None,
+                  config: CorrectionConfig | None = None) -> GuidancePredictor:
+    """The networks; InputError when they lack a head that ``config``'s removal reads."""
     from specdepth.cli.console import stage
     from specdepth.pipeline import GuidancePredictor
 
     with stage(f"loading the networks ({(weights or 'shipped weights')})"):
-        return GuidancePredictor(weights, scale=scale, threads=threads)
+        predictor = GuidancePredictor(weights, scale=scale, threads=threads)
+    if config is not None:
+        predictor.check_heads(config.needed_heads(), f"--removal {config.removal}")
+    return predictor
 
 
 def print_summary(report: dict, out_dir: Path) -> None:
@@ -255,10 +271,14 @@ def print_summary(report: dict, out_dir: Path) -> None:
     from specdepth.pipeline.outputs import OUTPUT_FILES
 
     removal = report["removal"]
-    if removal:
+    if removal and removal["kind"] == "thesis":
         counts = ", ".join(f"{k} {v}" for k, v in removal["pixels_removed"].items())
         console.print(f"removed pixels: {counts}")
-        if removal.get("skipped"):
+    elif removal:
+        console.print(f"learned removal: {removal['pixels_dropped']} raw pixels dropped "
+                      f"({removal['pixels_transparent']} pixels predicted transparent); mean data confidence of "
+                      f"the raw depth kept {removal['mean_data_confidence_on_kept']}")
+    if removal and removal.get("skipped"):
             console.print("[yellow]the removal would have left no depth: the raw depth was completed as it is[/yellow]")
     s = report["solver"]
     t = report["timings"]
@@ -267,7 +287,10 @@ def print_summary(report: dict, out_dir: Path) -> None:
                   f"{100 * report['coverage']['completed']:.1f}%")
     console.print("wall time: " + ", ".join(f"{k} {t[k]:.3f} s" for k in ("networks", "removal", "optimisation",
                                                                          "total") if k in t))
-    if s.get("unanchored_pixels"):
+    if s.get("unanchored_pixels") and s.get("unanchored_filled"):
+        console.print(f"{s['unanchored_pixels']} pixels lie in regions no observed depth reaches (outlined by "
+                      "boundaries, no raw depth inside): filled from the completion without boundaries")
+    elif s.get("unanchored_pixels"):
         console.print(f"[yellow]warning:[/yellow] {s['unanchored_pixels']} pixels lie in regions no observed depth "
                       "reaches (outlined by boundaries, no raw depth inside): their depth rests on the weak "
                       "smoothness term only and may be far off")
@@ -309,8 +332,9 @@ def run(args: argparse.Namespace) -> int:
     color, depth, intrinsics, normals, boundaries, report = read_files(files, args.output, args.depth_scale,
                                                                        args.scale_intrinsics)
     compile_kernels()
-    predictor = None if normals is not None and boundaries is not None else load_guidance(args.weights, scale,
-                                                                                          args.threads)
+    given = normals is not None and boundaries is not None
+    predictor = None if given and not config.needed_heads() else load_guidance(args.weights, scale, args.threads,
+                                                                                config)
     report = correct_and_write(color, depth, intrinsics, args.output, config, predictor, report, normals, boundaries,
                                source=files["depth"])
     print_summary(report, args.output)
@@ -333,7 +357,7 @@ def run_bag(args: argparse.Namespace, config: CorrectionConfig, scale: str | flo
                              warmup_frames=args.warmup_frames)
     with recording:
         compile_kernels()
-        predictor = load_guidance(args.weights, scale, args.threads)
+        predictor = load_guidance(args.weights, scale, args.threads, config)
         for frame in recording:
             frame_dir = prepare_output_dir(out / f"frame_{frame.index:06d}", [], ()) if args.all else out
             check_has_depth(frame.depth, f"{args.bag} frame {frame.index}")
@@ -375,7 +399,7 @@ def run_frames(args: argparse.Namespace, config: CorrectionConfig, scale: str | 
     console.print(f"{len(folders)} frames in {args.data}; {len(folders) - len(todo)} already done")
     if todo:
         compile_kernels()
-    predictor = load_guidance(args.weights, scale, args.threads) if todo else None
+    predictor = load_guidance(args.weights, scale, args.threads, config) if todo else None
     with progress_bar(len(todo), "correcting frames") as advance:
         for folder in todo:
             frame_out = prepare_output_dir(out / folder.name, folder.paths(), OUTPUT_FILES)

@@ -5,7 +5,8 @@ d435_424x240 --sensor stereo --samples 32 --seed 900`` (samples 0, 2, 3): Blende
 objects on a table, the simulated D435 raw depth (holes and wrong depth on shiny objects) and the
 ground truth. Each frame runs the shipped networks, the removal and the optimisation exactly as
 ``specdepth complete`` does; the metrics put the result beside the raw depth, OpenCV's Telea
-inpainting and Zhang & Funkhouser's optimisation without removal.
+inpainting, Zhang & Funkhouser's optimisation without removal and the thesis's removal (the same
+guidance: the networks run once per frame).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from specdepth.cli.complete import add_network_options
 
 DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "demo"
 METHODS = (("raw", "raw D435"), ("telea", "Telea inpainting"), ("zhang_funkhouser", "Zhang & Funkhouser"),
-           ("completed", "specdepth"))
+           ("thesis", "thesis removal"), ("completed", "specdepth"))
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -64,34 +65,37 @@ def mean_metrics(per_frame: list[dict]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from specdepth.cli.checks import prepare_output_dir
-    from specdepth.cli.complete import compile_kernels, correct_and_write, load_guidance
+    from dataclasses import replace
+
+    from specdepth.cli.complete import compile_kernels, load_guidance, write_corrected
     from specdepth.cli.console import console, progress_bar
     from specdepth.eval.baselines import telea_fill
     from specdepth.eval.datasets import generator_sources
     from specdepth.eval.runner import region_metrics
     from specdepth.io import read_depth
     from specdepth.io.jsonfile import write_json
-    from specdepth.pipeline import CorrectionConfig, correct_depth
+    from specdepth.pipeline import CorrectionConfig, correct_depth, correct_frame
 
     out = prepare_output_dir(args.output, [], ())
     sources = generator_sources(DEMO_DATA, dataset="demo")
     compile_kernels()
-    predictor = load_guidance(threads=args.threads)
     config = CorrectionConfig()
+    predictor = load_guidance(threads=args.threads, config=config)
     per_frame, figures = [], []
     with progress_bar(len(sources), "correcting the example frames") as advance:
         for source in sources:
             frame = source.load()
             frame_out = prepare_output_dir(out / frame.name, [], ())
             report = {"inputs": {"demo_frame": str(DEMO_DATA / frame.name)}, "depth_scale_m_per_unit": 0.001}
-            report = correct_and_write(frame.color, frame.raw, frame.intrinsics, frame_out, config, predictor,
-                                       report, truth=frame.truth, source=DEMO_DATA / frame.name, quiet=True)
+            result = correct_frame(frame.color, frame.raw, frame.intrinsics, config, predictor)
+            report = write_corrected(result, frame.color, frame.raw, frame.intrinsics, frame_out, report,
+                                     truth=frame.truth, quiet=True)
             completed = read_depth(frame_out / "depth_completed.npy")
-            # The same predicted guidance for the Zhang & Funkhouser row: only the removal differs.
-            guidance = predictor.predict(frame.color, frame.intrinsics, frame.raw)
-            zf = correct_depth(frame.raw, guidance.normals, guidance.boundaries, frame.intrinsics,
-                               CorrectionConfig(cleanup=None)).completed
-            maps = {"raw": frame.raw, "telea": telea_fill(frame.raw), "zhang_funkhouser": zf, "completed": completed}
+            # The same guidance for the other rows (the networks ran once): only the removal differs.
+            others = {key: correct_depth(frame.raw, result.normals, result.boundaries, frame.intrinsics,
+                                         replace(result.config, removal=removal)).completed
+                      for key, removal in (("zhang_funkhouser", "none"), ("thesis", "thesis"))}
+            maps = {"raw": frame.raw, "telea": telea_fill(frame.raw), **others, "completed": completed}
             per_frame.append({m: region_metrics(maps[m], frame, sparse=(m == "raw")) for m, _ in METHODS})
             per_frame[-1]["timings"] = report["timings"]
             figures.append(frame_out / "comparison.png")
@@ -112,11 +116,16 @@ def print_table(mean: dict, per_frame: list[dict]) -> None:
     from specdepth.cli.console import console
     from specdepth.eval.datasets import REGIONS
 
-    console.print("RMSE against ground truth, mm, mean over the 3 frames (raw: on its valid pixels):")
-    console.print(f"  {'method':<20}" + "".join(f"{r:>10}" for r in REGIONS) + f"{'coverage':>10}")
+    console.print("RMSE against ground truth, mm, mean over the 3 frames (raw: on its valid pixels); kept: of the "
+                  "object pixels whose raw depth was right (within 10 mm), the share still within 5 mm of it:")
+    console.print(f"  {'method':<20}" + "".join(f"{r:>12}" for r in REGIONS) + f"{'coverage':>10}{'kept':>8}")
     for method, label in METHODS:
-        cells = "".join(f"{1000 * mean[method][r]['rmse']:>10.1f}" for r in REGIONS)
-        console.print(f"  {label:<20}{cells}{100 * mean[method]['all']['coverage']:>9.1f}%")
+        cells = "".join(f"{1000 * mean[method][r]['rmse']:>12.1f}" if np.isfinite(mean[method][r]["rmse"])
+                        else f"{'–':>12}" for r in REGIONS)
+        right = sum(f[method]["objects"]["raw_right"] for f in per_frame)
+        kept = sum(f[method]["objects"]["raw_kept"] for f in per_frame)
+        console.print(f"  {label:<20}{cells}{100 * mean[method]['all']['coverage']:>9.1f}%"
+                      f"{100 * kept / max(right, 1):>7.1f}%")
     totals = [f["timings"]["total"] for f in per_frame]
     console.print(f"wall time per frame: {np.mean(totals):.3f} s (networks "
                   f"{np.mean([f['timings']['networks'] for f in per_frame]):.3f} s, optimisation "

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import argparse
 import shlex
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from specdepth.cli.complete import add_network_options
+from specdepth.cli.complete import REMOVAL_CHOICES, add_network_options
 from specdepth.cli.options import at_least, deprecated
 from specdepth.errors import InputError
 
@@ -35,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                            help="only the first N frames of each dataset")
     deprecated(p, count, "--limit")
     add_network_options(p)
+    p.add_argument("--removal", choices=REMOVAL_CHOICES, default="learned",
+                   help="the removal of the row 'full pipeline' (default learned, the shipped default); the other "
+                        "rows are the same whatever it is")
     p.add_argument("--boundary-threshold", type=float, default=None, metavar="P",
                    help="boundary probability threshold of the removal (default: the network's own, from its model "
                         "card; Otsu's when it has none)")
@@ -83,6 +87,7 @@ def command_line(args: argparse.Namespace) -> str:
     words += ["-o", str(args.output)]
     for option, value, default in (("--count", args.count, None), ("--weights", args.weights, None),
                                    ("--network-scale", args.network_scale, "matched"),
+                                   ("--removal", args.removal, "learned"),
                                    ("--boundary-threshold", args.boundary_threshold, None),
                                    ("--figures", args.figures, 3)):
         if value != default:
@@ -106,12 +111,13 @@ def run(args: argparse.Namespace) -> int:
     if args.output.exists() and not args.output.is_dir():
         raise InputError(f"{args.output}: the output folder is a file; pass a folder with -o")
     try:
-        config = CorrectionConfig(cleanup=CleanupConfig(boundary_threshold=args.boundary_threshold))
+        config = CorrectionConfig(removal=args.removal, cleanup=CleanupConfig(boundary_threshold=args.boundary_threshold))
     except ValueError as err:
         raise InputError(f"--boundary-threshold: {err}") from None
     scale = network_scale_arg(args.network_scale)
     compile_kernels()
-    predictor = load_guidance(args.weights, scale, args.threads)
+    # every method runs, the learned removal's ablations too: the network needs its heads whatever --removal says
+    predictor = load_guidance(args.weights, scale, args.threads, replace(config, removal="learned"))
     config = config.for_network_boundaries(predictor.boundary_threshold)
     out_dir = prepare_output_dir(args.output, [], ())
     evaluator = Evaluator(predictor.predict, config, describe=predictor.describe())

@@ -200,23 +200,24 @@ def cholesky_solve(factor, b, y):
 
 
 @nb.njit(**_OPTS)
-def assemble(depth, normals, boundary, use_boundary, fx, fy, cx, cy, lam_d, lam_s, lam_n, k_exp,
-             diag, east, south, rhs):
+def assemble(depth, normals, boundary, use_boundary, data_conf, normal_conf, fx, fy, cx, cy, lam_d, lam_s, lam_n,
+             k_exp, diag, east, south, rhs):
     """Normal equations of the depth2depth energy (see ``energy``) as a 5-point stencil.
 
-    Outputs are unpadded (H, W). For pixel p with a normal facing the camera and each
-    in-image 4-neighbour q, the row w_p (a_q d_q - a_p d_p) adds w_p^2 a_p^2 to diag_p,
-    w_p^2 a_q^2 to diag_q and -w_p^2 a_p a_q to their coupling; a_q = ray_q . N_p."""
+    Outputs are unpadded (H, W). An observed pixel's data row lam_d c_p (d_p - d0_p) adds
+    (lam_d c_p)^2 to diag_p. For pixel p with a normal facing the camera and each in-image
+    4-neighbour q, the row w_p (a_q d_q - a_p d_p) adds w_p^2 a_p^2 to diag_p, w_p^2 a_q^2 to
+    diag_q and -w_p^2 a_p a_q to their coupling; a_q = ray_q . N_p, w_p includes normal_conf_p."""
     h, w = depth.shape
-    lam_d2 = lam_d * lam_d
     s2 = 2.0 * lam_s * lam_s  # every smoothness edge is written twice
     for v in range(h):
         for u in range(w):
             d0 = depth[v, u]
             dg = 0.0
-            if d0 > 0.0:
-                dg = lam_d2
-                rhs[v, u] = lam_d2 * d0
+            cw = lam_d * data_conf[v, u]
+            if d0 > 0.0 and cw > 0.0:
+                dg = cw * cw
+                rhs[v, u] = dg * d0
             else:
                 rhs[v, u] = 0.0
             diag[v, u] = dg
@@ -231,7 +232,7 @@ def assemble(depth, normals, boundary, use_boundary, fx, fy, cx, cy, lam_d, lam_
             nz = normals[v, u, 2]
             if not nz < 0.0:  # depth2depth skips normals that do not face the camera
                 continue
-            wp = lam_n * fx
+            wp = lam_n * fx * normal_conf[v, u]
             if use_boundary:
                 t = max(0.0, min(1.0, 1.0 - boundary[v, u]))
                 wp *= t * t * t if k_exp == 3.0 else t ** k_exp  # pow() is 50x slower than 2 multiplies
@@ -493,8 +494,8 @@ def warm_up() -> None:
     normals = np.zeros((4, 4, 3), f4)
     normals[..., 2] = -1.0
     diag, east, south, rhs = z8(4, 4), z8(4, 4), z8(4, 4), z8(4, 4)
-    assemble(np.ones((4, 4), f4), normals, zero4(4, 4), True, 1.0, 1.0, 1.5, 1.5, 1.0, 1.0, 1.0, 3.0,
-             diag, east, south, rhs)
+    assemble(np.ones((4, 4), f4), normals, zero4(4, 4), True, np.ones((4, 4), f4), np.ones((4, 4), f4),
+             1.0, 1.0, 1.5, 1.5, 1.0, 1.0, 1.0, 3.0, diag, east, south, rhs)
     x8, r8 = z8(6, 6), z8(6, 6)
     for residual, matvec_dot, gauss_seidel, residual_restrict, prolong_add in (
             (residual_par, matvec_dot_par, gauss_seidel_par, residual_restrict_par, prolong_add_par),

@@ -3,13 +3,17 @@
 One unknown per pixel, the planar depth d (metres). The released solver writes one
 least-squares row per equation; the weights multiply residuals, so they act squared:
 
-- data, for each observed pixel p:               lambda_D * (d_p - d0_p)
+- data, for each observed pixel p:               lambda_D * c_p * (d_p - d0_p)
 - smoothness, for each pixel p and 4-neighbour q (every edge twice): lambda_S * (d_q - d_p)
 - normal, for each pixel p whose normal faces the camera (n_z < 0 in the OpenCV frame) and
   each 4-neighbour q:                             w_p * <P_q - P_p, N_p>
   with P = d * ray (ray = ((u - cx)/fx, (v - cy)/fy, 1)), tangent vectors not normalised (so the
-  row is linear in depth), and w_p = lambda_N * fx * B_p, B_p = (1 - boundary_p) ** 3 by
+  row is linear in depth), and w_p = lambda_N * fx * g_p * B_p, B_p = (1 - boundary_p) ** 3 by
   default (ClearGrasp's weighting of the boundary probability).
+
+c_p (``data_confidence``, how far the raw depth is trusted) and g_p (``normal_confidence``, how
+far the predicted normal is) are per-pixel factors in [0, 1], 1 when not given (depth2depth's
+energy); c_p = 0 drops the pixel's data row. The energy stays quadratic in d.
 
 ``assemble_rows`` builds the tall A row by row as depth2depth does: it is the definition.
 ``assemble_stencil`` builds A^T A d = A^T b directly as a 5-point stencil (far cheaper), tested against it.
@@ -81,9 +85,11 @@ class StencilSystem:
 
 
 def _normal_weights(normals: np.ndarray, boundary: np.ndarray | None, intrinsics: Intrinsics,
-                    weights: CompletionWeights) -> np.ndarray:
-    """w_p = lambda_N * fx * (1 - boundary_p)^k, 0 where the normal does not face the camera."""
+                    weights: CompletionWeights, normal_confidence: np.ndarray | None = None) -> np.ndarray:
+    """w_p = lambda_N * fx * g_p * (1 - boundary_p)^k, 0 where the normal does not face the camera."""
     w = np.full(normals.shape[:2], weights.normal * intrinsics.fx, dtype=np.float64)
+    if normal_confidence is not None:
+        w *= normal_confidence.astype(np.float32).astype(np.float64)  # as the kernel sees it
     if boundary is not None:
         w *= np.clip(1.0 - boundary.astype(np.float64), 0.0, 1.0) ** weights.boundary_exponent
     w[~(normals[..., 2] < 0)] = 0.0  # depth2depth skips normals not facing the camera
@@ -101,6 +107,18 @@ def _ray_dots(normals: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, 
     return a_p, a_p + dx, a_p - dx, a_p + dy, a_p - dy
 
 
+def _confidence(values: np.ndarray | None, shape: tuple[int, int], name: str) -> np.ndarray:
+    """A per-pixel factor as the kernel takes it: float32 (H, W) in [0, 1] (ones when None)."""
+    if values is None:
+        return np.ones(shape, dtype=np.float32)
+    values = np.asarray(values, dtype=np.float32)
+    if values.shape != shape:
+        raise ValueError(f"{name} must be {shape}, got {values.shape}")
+    if not np.all((values >= 0) & (values <= 1)):  # NaN fails too
+        raise ValueError(f"{name} must be in [0, 1] everywhere")
+    return np.ascontiguousarray(values)
+
+
 def _check_inputs(depth, normals, boundary, intrinsics) -> None:
     if depth.ndim != 2:
         raise ValueError(f"depth must be (H, W), got {depth.shape}")
@@ -114,28 +132,34 @@ def _check_inputs(depth, normals, boundary, intrinsics) -> None:
 
 
 def assemble_stencil(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray | None,
-                     intrinsics: Intrinsics, weights: CompletionWeights = CompletionWeights()) -> StencilSystem:
+                     intrinsics: Intrinsics, weights: CompletionWeights = CompletionWeights(),
+                     data_confidence: np.ndarray | None = None,
+                     normal_confidence: np.ndarray | None = None) -> StencilSystem:
     """Normal equations A^T A d = A^T b of the energy, built directly as a 5-point stencil
     (compiled; equal to ``assemble_rows``' A^T A, which the tests check).
 
     depth: (H, W) metres, 0 = unobserved; normals: (H, W, 3) camera frame; boundary: (H, W)
-    probability in [0, 1] or None (no down-weighting).
+    probability in [0, 1] or None (no down-weighting); data_confidence, normal_confidence:
+    (H, W) factors c_p, g_p in [0, 1] or None (all 1).
     """
     from specdepth.depth import _kernels  # numba compiles on first use; keep imports light
 
     _check_inputs(depth, normals, boundary, intrinsics)
     shape = depth.shape
+    data_conf = _confidence(data_confidence, shape, "data_confidence")
+    normal_conf = _confidence(normal_confidence, shape, "normal_confidence")
     diag, east, south, rhs = (np.empty(shape) for _ in range(4))
     _kernels.assemble(
         np.ascontiguousarray(depth, dtype=np.float32), np.ascontiguousarray(normals, dtype=np.float32),
         np.ascontiguousarray(boundary if boundary is not None else np.zeros(shape), dtype=np.float32),
-        boundary is not None, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+        boundary is not None, data_conf, normal_conf, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
         weights.data, weights.smoothness, weights.normal, weights.boundary_exponent, diag, east, south, rhs)
     return StencilSystem(diag=diag, east=east, south=south, rhs=rhs)
 
 
 def assemble_rows(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray | None,
-                  intrinsics: Intrinsics, weights: CompletionWeights = CompletionWeights()
+                  intrinsics: Intrinsics, weights: CompletionWeights = CompletionWeights(),
+                  data_confidence: np.ndarray | None = None, normal_confidence: np.ndarray | None = None
                   ) -> tuple[sp.csr_matrix, np.ndarray]:
     """The tall least-squares system (A, b) with one row per equation, as depth2depth builds it.
 
@@ -157,11 +181,13 @@ def assemble_rows(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray |
         rhs.append(b)
         n_rows += p.size
 
-    observed = depth.ravel() > 0
+    data_w = weights.data * _confidence(data_confidence, depth.shape, "data_confidence").ravel().astype(np.float64)
+    observed = (depth.ravel() > 0) & (data_w > 0)
     p_obs = idx.ravel()[observed]
-    add(p_obs, None, np.full(p_obs.size, weights.data), None, weights.data * depth.ravel()[observed].astype(np.float64))
+    add(p_obs, None, data_w[observed], None, data_w[observed] * depth.ravel()[observed].astype(np.float64))
 
-    w = _normal_weights(normals, boundary, intrinsics, weights)
+    w = _normal_weights(normals, boundary, intrinsics, weights,
+                        _confidence(normal_confidence, depth.shape, "normal_confidence"))
     a_p, a_e, a_w, a_s, a_n = _ray_dots(normals, intrinsics)
     shifts = {  # neighbour offset -> (slice of p, slice of q, a_q)
         "east": ((slice(None), slice(0, -1)), (slice(None), slice(1, None)), a_e),

@@ -4,10 +4,11 @@ Two sources, one :class:`EvalFrame` each frame: a generator dataset (``specdepth
 --sensor``: the sample parts of :data:`GENERATOR_PARTS`, :mod:`specdepth.scene.sample`), and
 ClearGrasp's real D435 frames (:mod:`specdepth.io.cleargrasp`: raw depth, the truth of painted
 copies of the glasses, their mask and normals). Regions (bool (H, W), always inside "pixels with
-truth", truth > 0): ``all``, every pixel with truth; ``objects``, object pixels (mask id > 0;
-ClearGrasp: the glasses' mask); ``specular``, pixels of specular objects, defined once by
-:func:`is_specular` (ClearGrasp: the glasses, all transparent); ``holes``, pixels where the raw
-depth had no depth (raw = 0).
+truth", truth > 0): ``all``, every pixel with truth; ``objects``, object pixels (material class
+not background); ``diffuse``, ``specular``, ``transparent``, the object pixels of that material
+class, the ground truth's one rule (:func:`specdepth.truth.material_class`, the sample part
+"material_class"; ClearGrasp: every glass is transparent, so diffuse and specular are empty);
+``holes``, pixels where the raw depth had no depth (raw = 0).
 
 Ground-truth guidance for the oracle: the generator's normals and boundaries; for ClearGrasp its
 ``N-normals.exr`` and the discontinuities of the truth depth (:func:`specdepth.truth.discontinuities`,
@@ -28,18 +29,22 @@ from specdepth.io.intrinsics import intrinsics_from_dict
 from specdepth.errors import InputError
 from specdepth.io import cleargrasp
 from specdepth.io.color import read_color
+from specdepth import truth as _truth
 
-REGIONS = ("all", "objects", "specular", "holes")
+REGIONS = ("all", "objects", "diffuse", "specular", "transparent", "holes")
+#: The regions of one material class each, and the class (:mod:`specdepth.truth`).
+CLASS_REGIONS = {"diffuse": _truth.DIFFUSE, "specular": _truth.SPECULAR, "transparent": _truth.TRANSPARENT}
+#: The material-class rule the regions follow (:func:`specdepth.truth.material_class`), as the
+#: evaluation records it (a cached result made under another rule is recomputed).
+CLASS_RULE = {"specular_min_metallic": _truth.SPECULAR_MIN_METALLIC,
+              "specular_max_roughness": _truth.SPECULAR_MAX_ROUGHNESS,
+              "transparent_min_transmission": _truth.TRANSPARENT_MIN_TRANSMISSION}
 
-#: A generator object is specular when its Principled BSDF roughness is at most this. It covers
-#: the "mirror" finish (roughness <= 0.08, metallic >= 0.85) and the "glossy" one (0.05-0.35),
-#: and is where the sensor model's mirror rule ends (mirror strength is 0 above roughness 0.3,
-#: :class:`specdepth.sensor.rules.RulesParams`): metallic or not, such a surface shows
-#: highlights or reflections that the D435's stereo matching gets wrong.
-SPECULAR_MAX_ROUGHNESS = 0.3
-
-#: The sample parts (:data:`specdepth.scene.sample.FILES`) evaluation reads.
+#: The sample parts (:data:`specdepth.scene.sample.FILES`) a generator sample must have.
 GENERATOR_PARTS = ("color", "raw_depth", "depth", "mask", "normals", "boundary", "camera", "scene")
+#: ... and the ones evaluation reads besides, which read_sample derives when the file is missing
+#: (material_class.png: from the mask and scene.json in samples made before it existed).
+_DERIVED_PARTS = ("material_class",)
 #: The files of a ClearGrasp frame evaluation needs (N-normals.exr is optional).
 _CLEARGRASP_PARTS = (cleargrasp.COLOR, cleargrasp.RAW, cleargrasp.TRUTH, cleargrasp.MASK)
 
@@ -72,18 +77,14 @@ class FrameSource:
     load: Callable[[], EvalFrame]
 
 
-def is_specular(material: dict) -> bool:
-    """Whether a generator object's material (scene.json ``material``) is specular: roughness
-    <= :data:`SPECULAR_MAX_ROUGHNESS`."""
-    return float(material.get("roughness", 1.0)) <= SPECULAR_MAX_ROUGHNESS
-
-
-def make_regions(raw: np.ndarray, truth: np.ndarray, objects: np.ndarray, specular: np.ndarray) -> dict[str, np.ndarray]:
-    """The evaluation regions (bool (H, W) each) from raw and true depth (metres, 0 = none) and
-    the object and specular-object masks (bool (H, W))."""
+def make_regions(raw: np.ndarray, truth: np.ndarray, classes: np.ndarray) -> dict[str, np.ndarray]:
+    """The evaluation regions (bool (H, W) each, :data:`REGIONS`) from raw and true depth
+    (metres, 0 = none) and the material classes (uint8 (H, W), :mod:`specdepth.truth`)."""
     has_truth = truth > 0
-    return {"all": has_truth, "objects": has_truth & objects, "specular": has_truth & specular,
-            "holes": has_truth & ~(raw > 0)}
+    regions = {"all": has_truth, "objects": has_truth & (classes != _truth.BACKGROUND)}
+    regions.update({name: has_truth & (classes == c) for name, c in CLASS_REGIONS.items()})
+    regions["holes"] = has_truth & ~(raw > 0)
+    return regions
 
 
 def _same_size(shape: tuple[int, ...], reference: tuple[int, int], path: Path, reference_name: str) -> None:
@@ -120,7 +121,7 @@ def load_generator_frame(folder: str | Path, dataset: str = "") -> EvalFrame:
     from specdepth.scene.sample import FILES, boundary_mask, read_sample
 
     folder = Path(folder)
-    s = read_sample(folder, GENERATOR_PARTS)
+    s = read_sample(folder, GENERATOR_PARTS + _DERIVED_PARTS)
     shape = s["color"].shape[:2]
     camera = s["camera"]
     intrinsics = intrinsics_from_dict(camera.get("intrinsics", camera) if isinstance(camera, dict) else camera,
@@ -130,16 +131,15 @@ def load_generator_frame(folder: str | Path, dataset: str = "") -> EvalFrame:
                          f"but {FILES['color']} is {shape[1]}x{shape[0]}")
     try:
         objects = s["scene"]["objects"]
-        specular_ids = sorted(int(o["pass_index"]) for o in objects if is_specular(o["material"]))
+        classes = [_truth.material_class(o["material"]) for o in objects]
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{folder / FILES['scene']}: no objects with pass_index and material; "
                          "expected a scene.json written by specdepth generate") from None
-    ids, raw, truth = s["mask"], s["raw_depth"], s["depth"]
-    specular = np.isin(ids, specular_ids) if specular_ids else np.zeros(shape, dtype=bool)
+    raw, truth = s["raw_depth"], s["depth"]
+    info = {"objects": len(objects), **{f"{name}_objects": classes.count(c) for name, c in CLASS_REGIONS.items()}}
     return EvalFrame(dataset=dataset, name=folder.name, color=s["color"], raw=raw, truth=truth, intrinsics=intrinsics,
-                     regions=make_regions(raw, truth, ids > 0, specular), true_normals=s["normals"],
-                     true_boundaries=boundary_mask(s["boundary"]).astype(np.float32),
-                     info={"objects": len(objects), "specular_objects": len(specular_ids)})
+                     regions=make_regions(raw, truth, s["material_class"]), true_normals=s["normals"],
+                     true_boundaries=boundary_mask(s["boundary"]).astype(np.float32), info=info)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -193,7 +193,8 @@ def load_cleargrasp_frame(root: str | Path, name: str, dataset: str = "cleargras
         normals = np.zeros(shape + (3,), dtype=np.float32)  # no normal rows: the oracle loses the normal term
     boundaries = discontinuities(truth, empty_is_edge=True).astype(np.float32)
     return EvalFrame(dataset=dataset, name=name, color=color, raw=raw, truth=truth, intrinsics=intrinsics,
-                     regions=make_regions(raw, truth, mask, mask), true_normals=normals, true_boundaries=boundaries,
+                     regions=make_regions(raw, truth, np.where(mask, _truth.TRANSPARENT, _truth.BACKGROUND)),
+                     true_normals=normals, true_boundaries=boundaries,
                      info={"true_normals": has_normals})
 
 
@@ -203,18 +204,19 @@ def load_cleargrasp_frame(root: str | Path, name: str, dataset: str = "cleargras
 
 def write_analytic_sample(folder: str | Path, scene) -> Path:
     """Write a :class:`specdepth.scene.analytic.AnalyticScene` as a generator sample folder (the parts
-    of :data:`GENERATOR_PARTS`), readable by :func:`load_generator_frame`. Its shiny objects get
-    roughness 0.05 and metallic 0.9 (specular), the others roughness 0.8 and metallic 0."""
+    of :data:`GENERATOR_PARTS` and material_class), readable by :func:`load_generator_frame`. Its
+    objects keep the scene's materials (shiny: mirror metal or glossy paint, so the specular class;
+    the others matte, diffuse)."""
     from specdepth.scene.sample import write_sample
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    objects = [{"pass_index": i + 1, "shape": o["kind"],
-                "material": {"finish": "mirror" if o["shiny"] else "rough", "roughness": 0.05 if o["shiny"] else 0.8,
-                             "metallic": 0.9 if o["shiny"] else 0.0}} for i, o in enumerate(scene.objects)]
+    objects = [{"pass_index": i + 1, "shape": o["kind"], "material": dict(o["material"])}
+               for i, o in enumerate(scene.objects)]
+    mask = scene.object_mask.astype(np.uint8)
     write_sample(folder, {"color": scene.color, "raw_depth": scene.raw_depth, "depth": scene.depth,
-                          "normals": scene.normals, "boundary": scene.boundary.astype(np.float32),
-                          "mask": scene.object_mask.astype(np.uint8),
+                          "normals": scene.normals, "boundary": scene.boundary.astype(np.float32), "mask": mask,
+                          "material_class": _truth.class_map(mask, {"objects": objects}),
                           "camera": {"intrinsics": scene.intrinsics.to_dict()},
                           "scene": {"source": "specdepth.scene.analytic.make_tabletop_scene", "seed": scene.seed,
                                     "objects": objects}})

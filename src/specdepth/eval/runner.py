@@ -25,20 +25,21 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from specdepth.camera import Intrinsics
-from specdepth.depth.cleanup import CleanupConfig
 from specdepth.eval import baselines
-from specdepth.eval.datasets import REGIONS, SPECULAR_MAX_ROUGHNESS, EvalFrame
+from specdepth.eval.datasets import CLASS_RULE, REGIONS, EvalFrame
 from specdepth.metrics.common import mean_over_images
 from specdepth.metrics.depth import DEPTH_KEYS, depth_metrics
 from specdepth.metrics.raw_depth import valid_fraction
+from specdepth.metrics.preservation import PRESERVATION_KEYS, preservation_maps, preserved_fraction
 from specdepth.metrics.removal import REMOVAL_KEYS, removal_counts, removal_result
 from specdepth.pipeline import CorrectionConfig, Guidance, correct_depth
 
 #: Bump when what a cached frame result means changes (methods, metrics, regions).
-EVAL_VERSION = 4
-#: Methods whose removal is scored as a classification (:func:`removal_stats`).
-REMOVAL_METHODS = ("full", "with_normal_removal", "oracle")
-REMOVAL_STEPS = ("boundary", "normal_angle", "opening", "any")
+EVAL_VERSION = 5
+#: Methods whose removal is scored as a classification (:func:`removal_stats`): the thesis's
+#: steps, or the learned removal's dropped pixels (data weight 0).
+REMOVAL_METHODS = ("full", "thesis", "thesis_all_steps", "oracle", "oracle_thesis")
+REMOVAL_STEPS = ("boundary", "normal_angle", "opening", "dropped", "any")
 
 
 @dataclass(frozen=True)
@@ -55,19 +56,29 @@ METHODS = (
     Method("nearest", "nearest fill", False, "each hole takes the nearest raw depth"),
     Method("joint_bilateral", "joint-bilateral fill", False, "colour-guided propagation of the raw depth into the holes"),
     Method("zhang_funkhouser", "Zhang & Funkhouser", False, "global optimisation of the raw depth, predicted guidance, no removal"),
-    Method("full_cleaned", "full: cleaned only", True, "the full pipeline's depth after removal, before completion"),
-    Method("full", "full pipeline", False,
-           "the shipped default: removal + optimisation, predicted guidance (step (b) is off for predicted "
-           "normals, CorrectionConfig.normals_step_on_predicted)"),
-    Method("with_normal_removal", "full + normal removal", False,
-           "full pipeline with removal step (b) on the predicted normals too (the thesis's three steps)"),
-    Method("no_boundary_removal", "full − boundary removal", False, "full pipeline without removal step (a)"),
-    Method("no_opening", "full − opening", False, "full pipeline without removal step (c)"),
-    Method("oracle_normals", "full, true normals", False,
-           "full pipeline with ground-truth normals (so with step (b)) and the predicted boundaries"),
+    Method("full_cleaned", "full: raw kept as data", True,
+           "the raw depth the learned removal kept (data weight > 0), before completion"),
+    Method("full", "full pipeline (learned removal)", False,
+           "the shipped default: per-pixel confidences from the networks' heads weight the energy "
+           "(reliability on the data term, transparent mask, normal confidence), unanchored regions filled"),
+    Method("thesis", "thesis removal", False,
+           "the thesis's yes/no removal (a) boundaries + (c) opening, step (b) off for predicted normals (the "
+           "default before the learned removal)"),
+    Method("thesis_all_steps", "thesis removal, 3 steps", False,
+           "the thesis's three steps (a) + (b) normal disagreement + (c) on the predicted guidance"),
+    Method("no_reliability", "learned − reliability", False, "the learned removal without the reliability head"),
+    Method("no_transparent_rule", "learned − transparent rule", False,
+           "the learned removal without dropping raw depth inside the transparent mask"),
+    Method("no_confidence", "learned − normal confidence", False, "the learned removal, normal term unweighted"),
+    Method("no_island_fill", "learned − island fill", False,
+           "the learned removal, unanchored regions left to the energy (shrunk towards 0 m)"),
+    Method("oracle_normals", "learned, true normals", False,
+           "the learned removal with ground-truth normals and the predicted boundaries"),
     Method("oracle_no_removal", "oracle Z&F", False, "Zhang & Funkhouser with ground-truth normals and boundaries"),
-    Method("oracle", "oracle full", False,
-           "full pipeline with ground-truth normals and boundaries (all three removal steps)"),
+    Method("oracle", "oracle learned", False,
+           "the learned removal with ground-truth normals and boundaries (confidences still predicted)"),
+    Method("oracle_thesis", "oracle thesis", False,
+           "the thesis's three removal steps with ground-truth normals and boundaries"),
 )
 METHOD_KEYS = tuple(m.key for m in METHODS)
 BASELINES = ("raw", "telea", "nearest", "joint_bilateral", "zhang_funkhouser")
@@ -80,32 +91,40 @@ def pipeline_variants(base: CorrectionConfig) -> dict[str, tuple[CorrectionConfi
     """method key -> (config, guidance) of every pipeline method; guidance "predicted" (the
     networks'), "true" (ground-truth normals and boundaries) or "true normals" (with the predicted
     boundaries). With predicted normals the config that runs is ``config.for_predicted_normals()``,
-    as in :func:`specdepth.pipeline.correct_frame` (the shipped default turns step (b) off)."""
-    cleanup = base.cleanup or CleanupConfig()
-    full = replace(base, cleanup=cleanup)
+    as in :func:`specdepth.pipeline.correct_frame` (the shipped default turns step (b) off).
+    ``base`` is the full pipeline; the learned ablations switch one part of its learned removal off."""
+    learned = replace(base, removal="learned")
+    three_steps = replace(base, removal="thesis", normals_step_on_predicted=True,
+                          cleanup=replace(base.cleanup, remove_normal_disagreement=True))
     return {
-        "zhang_funkhouser": (replace(base, cleanup=None), "predicted"),
-        "full": (full, "predicted"),
-        "with_normal_removal": (replace(full, normals_step_on_predicted=True,
-                                        cleanup=replace(cleanup, remove_normal_disagreement=True)), "predicted"),
-        "no_boundary_removal": (replace(full, cleanup=replace(cleanup, remove_boundaries=False)), "predicted"),
-        "no_opening": (replace(full, cleanup=replace(cleanup, opening=False)), "predicted"),
-        "oracle_normals": (full, "true normals"),
-        "oracle_no_removal": (replace(base, cleanup=None), "true"),
-        "oracle": (full, "true"),
+        "zhang_funkhouser": (replace(base, removal="none"), "predicted"),
+        "full": (base, "predicted"),
+        "thesis": (replace(base, removal="thesis"), "predicted"),
+        "thesis_all_steps": (three_steps, "predicted"),
+        "no_reliability": (replace(learned, learned=replace(learned.learned, use_reliability=False)), "predicted"),
+        "no_transparent_rule": (replace(learned, learned=replace(learned.learned, use_transparent=False)), "predicted"),
+        "no_confidence": (replace(learned, learned=replace(learned.learned, use_confidence=False)), "predicted"),
+        "no_island_fill": (replace(learned, fill_unanchored=False), "predicted"),
+        "oracle_normals": (learned, "true normals"),
+        "oracle_no_removal": (replace(base, removal="none"), "true"),
+        "oracle": (learned, "true"),
+        "oracle_thesis": (three_steps, "true"),
     }
 
 
 def region_metrics(depth: np.ndarray, frame: EvalFrame, sparse: bool) -> dict[str, dict[str, float]]:
-    """region -> depth_metrics (+ "coverage", fraction of the region with depth, and "pixels",
-    the region's size) of one depth map (H, W) metres against the frame's truth."""
+    """region -> depth_metrics (+ "coverage", fraction of the region with depth, "pixels", the
+    region's size, and "raw_right", "raw_kept" of :func:`~specdepth.metrics.preservation.preservation_counts`
+    against the frame's raw depth) of one depth map (H, W) metres against the frame's truth."""
     depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
+    right, kept = preservation_maps(depth, frame.raw, frame.truth)  # once, counted per region
     out = {}
     for region in REGIONS:
         mask = frame.regions[region]
         m = depth_metrics(depth, frame.truth, mask, require_prediction=sparse)
         m["coverage"] = valid_fraction(depth, mask)
         m["pixels"] = int(mask.sum())
+        m["raw_right"], m["raw_kept"] = int((right & mask).sum()), int((kept & mask).sum())
         out[region] = m
     return out
 
@@ -146,13 +165,13 @@ class Evaluator:
         if frame.raw.shape in self._warm:
             return
         guidance = self.guide(frame.color, frame.intrinsics, frame.raw)
-        correct_depth(frame.raw, guidance.normals, guidance.boundaries, frame.intrinsics, self.config)
+        correct_depth(frame.raw, guidance.normals, guidance.boundaries, frame.intrinsics, self.config, guidance.extras)
         self._warm.add(frame.raw.shape)
 
     def fingerprint(self) -> dict:
         """Everything a cached frame result depends on; a cache with another one is recomputed."""
         return {"eval_version": EVAL_VERSION, "guidance": self.describe, "config": self.config.to_dict(),
-                "methods": list(METHOD_KEYS), "regions": list(REGIONS), "specular_max_roughness": SPECULAR_MAX_ROUGHNESS,
+                "methods": list(METHOD_KEYS), "regions": list(REGIONS), "material_class_rule": CLASS_RULE,
                 "baselines": {"telea_radius_px": baselines.TELEA_RADIUS_PX, "jbf_radius_px": baselines.JBF_RADIUS_PX,
                               "jbf_sigma_space_px": baselines.JBF_SIGMA_SPACE_PX,
                               "jbf_sigma_color_lab": baselines.JBF_SIGMA_COLOR,
@@ -181,12 +200,14 @@ class Evaluator:
             normals, boundaries = sources[source]
             if source == "predicted":
                 config = config.for_predicted_normals()
-            result = correct_depth(frame.raw, normals, boundaries, frame.intrinsics, config)
+            result = correct_depth(frame.raw, normals, boundaries, frame.intrinsics, config, guidance.extras)
             maps[key] = result.completed
             if key == "full":
                 maps["full_cleaned"] = result.cleaned
             if key in REMOVAL_METHODS:
-                removal[key] = removal_stats(result.cleanup.removed, frame)
+                removed = (result.cleanup.removed if result.cleanup is not None else
+                           {"dropped": result.confidences.dropped} if result.confidences is not None else {})
+                removal[key] = removal_stats(removed, frame)
             if result.completion.unanchored is not None:
                 unanchored[key] = {region: float(result.completion.unanchored[frame.regions[region]].mean())
                                    if frame.regions[region].any() else None for region in ("all", "objects")}
@@ -231,8 +252,9 @@ def aggregate(frames: Iterable[dict]) -> dict:
     """method -> region -> the mean over frames of each metric (see the module docstring):
     depth metrics over the frames where the method evaluated a pixel of the region ("images"
     of them, "count" pixels in all), coverage over the frames where the region is not empty
-    ("frames" of them). ``frames``: per-frame ``metrics`` dicts of :class:`FrameEvaluation`
-    (or read back from the cache, where NaN is None)."""
+    ("frames" of them); "raw_right", "raw_kept" summed over the frames and "preserved" =
+    raw_kept / raw_right of the sums (NaN when no raw pixel was right). ``frames``: per-frame
+    ``metrics`` dicts of :class:`FrameEvaluation` (or read back from the cache, where NaN is None)."""
     frames = list(frames)
     out: dict = {}
     for method in METHOD_KEYS:
@@ -244,6 +266,9 @@ def aggregate(frames: Iterable[dict]) -> dict:
             covered = [r["coverage"] for r in rows if r["pixels"] > 0 and r["coverage"] is not None]
             summary["coverage"] = float(np.mean(covered)) if covered else math.nan
             summary["frames"] = len(covered)
+            pooled = {k: int(sum(r.get(k) or 0 for r in rows)) for k in PRESERVATION_KEYS}
+            summary["preserved"] = preserved_fraction(pooled)
+            summary.update(pooled)
             out[method][region] = summary
     return out
 

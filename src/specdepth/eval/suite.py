@@ -25,15 +25,26 @@ from pathlib import Path
 from specdepth.eval.datasets import FrameSource
 from specdepth.eval.figures import comparison_png, error_png
 from specdepth.eval.report import write_report
-from specdepth.eval.runner import BASELINES, METHOD_KEYS, METHODS, Evaluator, aggregate, aggregate_removal, mean_timings
+from specdepth.eval.runner import METHOD_KEYS, METHODS, Evaluator, aggregate, aggregate_removal, mean_timings
 from specdepth.io.atomic import atomic_write
 from specdepth.io.jsonfile import json_safe, write_json
 
-#: Latency targets of issue 6 (wall seconds, 2 CPU cores) by frame size (W, H).
-LATENCY_TARGETS_S = {(424, 240): 0.15, (1280, 720): 0.6}
-#: Object-pixel accuracy targets on the held-out simulated sets (issue 6).
+#: Latency targets (wall seconds, 2 CPU cores, the full pipeline's total) by frame size (W, H).
+#: Checked on the timings measured during the evaluation; the benchmark is the real number.
+LATENCY_TARGETS_S = {(424, 240): 0.1, (1280, 720): 0.6}
+#: Object-pixel targets on the simulated ("generator") sets: RMSE at least this fraction below
+#: Zhang & Funkhouser's, δ1.05 at least this (percent).
 MIN_RMSE_REDUCTION_VS_ZF = 0.30
 MIN_OBJECT_DELTA_105 = 90.0
+#: Of the object pixels whose raw depth was right (within 10 mm), the fraction the full pipeline
+#: must keep (within 5 mm of the raw depth, :mod:`specdepth.metrics.preservation`), every set.
+MIN_PRESERVED = 0.99
+#: ClearGrasp's real frames: mean object RMSE at most ClearGrasp's own result (0.039 m on its
+#: real test set), and the stretch goal.
+CLEARGRASP_MAX_OBJECT_RMSE_M = 0.039
+CLEARGRASP_STRETCH_OBJECT_RMSE_M = 0.029
+#: On every ClearGrasp frame the full pipeline's object RMSE must be below these methods'.
+CLEARGRASP_BEAT_EVERY_FRAME = ("telea", "zhang_funkhouser")
 
 
 @dataclass
@@ -124,44 +135,77 @@ def evaluate_dataset(spec: DatasetSpec, out_dir: Path, evaluator: Evaluator, fig
     return records
 
 
-def check_targets(datasets: dict) -> list[dict]:
-    """The issue's targets against the aggregates of :func:`run_suite`'s ``datasets``: one row
-    {"dataset", "target", "value", "required", "met"} each. Accuracy: on "generator" sets, the
-    full pipeline's object-pixel RMSE at least 30 % below Zhang & Funkhouser's and below every
-    baseline's (raw on its valid pixels, Telea, nearest, joint-bilateral, Zhang & Funkhouser),
-    and its object δ1.05 >= 90 %; on "cleargrasp", object RMSE below Telea's. Latency: the full
-    pipeline's mean total wall time per frame at the sizes of LATENCY_TARGETS_S (measured
-    during the evaluation, beside whatever else ran on the machine)."""
-    rows = []
-    for name, ds in datasets.items():
-        obj = {k: ds["metrics"][k]["objects"] for k in METHOD_KEYS}
-        full = obj["full"]["rmse"]
-        if ds["kind"] == "generator":
-            zf = obj["zhang_funkhouser"]["rmse"]
-            reduction = 1.0 - full / zf if zf and zf > 0 else math.nan
-            rows.append({"dataset": name, "target": "object RMSE ≥ 30 % below Zhang & Funkhouser",
-                         "value": reduction, "required": MIN_RMSE_REDUCTION_VS_ZF, "unit": "fraction",
-                         "met": bool(reduction >= MIN_RMSE_REDUCTION_VS_ZF)})
-            best = min(BASELINES, key=lambda k: obj[k]["rmse"] if obj[k]["rmse"] == obj[k]["rmse"] else math.inf)
-            rows.append({"dataset": name, "target": "object RMSE below every baseline",
-                         "value": full, "required": obj[best]["rmse"], "unit": "m", "best_baseline": best,
-                         "met": bool(full < obj[best]["rmse"])})
-            d105 = obj["full"]["delta_1.05"]
-            rows.append({"dataset": name, "target": "object δ1.05 ≥ 90 %", "value": d105,
-                         "required": MIN_OBJECT_DELTA_105, "unit": "%", "met": bool(d105 >= MIN_OBJECT_DELTA_105)})
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value)
+
+
+def _frames_won(per_frame: dict, rivals: tuple[str, ...]) -> tuple[int, int, list[str]]:
+    """(frames where the full pipeline's object RMSE is below every rival's, frames where all of
+    them have one, the names of the frames lost) from ``per_frame_object_rmse`` (frame ->
+    method -> RMSE, None/NaN where not evaluated)."""
+    won, lost = 0, []
+    for name, rmse in per_frame.items():
+        values = [rmse.get(k) for k in ("full",) + rivals]
+        if not all(_finite(v) for v in values):
+            continue  # no object pixel with truth in this frame
+        if all(values[0] < v for v in values[1:]):
+            won += 1
         else:
-            telea = obj["telea"]["rmse"]
-            rows.append({"dataset": name, "target": "object RMSE below Telea inpainting", "value": full,
-                         "required": telea, "unit": "m", "met": bool(full < telea)})
+            lost.append(name)
+    return won, won + len(lost), lost
+
+
+def check_targets(datasets: dict) -> list[dict]:
+    """The issue's targets against :func:`run_suite`'s ``datasets`` (aggregates and
+    ``per_frame_object_rmse``): one row {"dataset", "target", "value", "required", "unit", "met"}
+    each (unit "fraction", "%", "m", "s" or "frames"; a stretch goal has "stretch": True).
+
+    On "generator" sets, the full pipeline's object pixels: RMSE at least 30 % below Zhang &
+    Funkhouser's, δ1.05 >= 90 %. On "cleargrasp": object RMSE below Telea's and Zhang &
+    Funkhouser's on every frame (value = frames won, required = frames; "frames_lost" names the
+    others), mean object RMSE <= 39 mm (stretch 29 mm). Every set: >= 99 % of the object pixels
+    whose raw depth was right kept ("preserved"). Latency: the full pipeline's mean total wall
+    time per frame at the sizes of LATENCY_TARGETS_S, as measured during the evaluation (beside
+    whatever else ran on the machine; the benchmark is the real number). A value that is
+    missing (a method not evaluated) is NaN and fails its target."""
+    rows = []
+
+    def row(name, target, value, required, unit, met, **extra):
+        value = math.nan if value is None else value
+        rows.append({"dataset": name, "target": target, "value": value, "required": required, "unit": unit,
+                     "met": bool(met), **extra})
+
+    for name, ds in datasets.items():
+        def obj(method: str, key: str) -> float:
+            value = ds["metrics"].get(method, {}).get("objects", {}).get(key)
+            return value if _finite(value) else math.nan
+
+        full = obj("full", "rmse")
+        if ds["kind"] == "generator":
+            zf = obj("zhang_funkhouser", "rmse")
+            reduction = 1.0 - full / zf if zf > 0 else math.nan
+            row(name, "object RMSE ≥ 30 % below Zhang & Funkhouser", reduction, MIN_RMSE_REDUCTION_VS_ZF, "fraction",
+                reduction >= MIN_RMSE_REDUCTION_VS_ZF)
+            d105 = obj("full", "delta_1.05")
+            row(name, "object δ1.05 ≥ 90 %", d105, MIN_OBJECT_DELTA_105, "%", d105 >= MIN_OBJECT_DELTA_105)
+        elif ds["kind"] == "cleargrasp":
+            won, frames, lost = _frames_won(ds.get("per_frame_object_rmse") or {}, CLEARGRASP_BEAT_EVERY_FRAME)
+            row(name, "object RMSE below Telea and Zhang & Funkhouser on every frame", won, frames, "frames",
+                frames > 0 and won == frames, frames_lost=lost)
+            row(name, "mean object RMSE ≤ 39 mm (ClearGrasp's own result)", full, CLEARGRASP_MAX_OBJECT_RMSE_M, "m",
+                full <= CLEARGRASP_MAX_OBJECT_RMSE_M)
+            row(name, "mean object RMSE ≤ 29 mm", full, CLEARGRASP_STRETCH_OBJECT_RMSE_M, "m",
+                full <= CLEARGRASP_STRETCH_OBJECT_RMSE_M, stretch=True)
+        preserved = obj("full", "preserved")
+        row(name, "object pixels the camera had right kept ≥ 99 %", preserved, MIN_PRESERVED, "fraction",
+            preserved >= MIN_PRESERVED)
         size = tuple(ds["size"]) if ds.get("size") else None
         if size in LATENCY_TARGETS_S and "full" in ds["timings"]:
             total = ds["timings"]["full"]["total"]
-            rows.append({"dataset": name, "target": f"total latency at {size[0]}x{size[1]} ≤ {LATENCY_TARGETS_S[size]} s "
-                                                     "(during the evaluation, not the benchmark)",
-                         "value": total, "required": LATENCY_TARGETS_S[size], "unit": "s",
-                         "met": bool(total <= LATENCY_TARGETS_S[size])})
+            row(name, f"total latency at {size[0]}x{size[1]} ≤ {LATENCY_TARGETS_S[size]} s "
+                      "(during the evaluation, not the benchmark)", total, LATENCY_TARGETS_S[size], "s",
+                total <= LATENCY_TARGETS_S[size])
     return rows
-
 
 def run_suite(datasets: list[DatasetSpec], out_dir: str | Path, evaluator: Evaluator, figures: int = 3,
               progress: Callable[[str, str], None] | None = None, context: dict | None = None) -> dict:

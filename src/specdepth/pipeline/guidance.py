@@ -20,6 +20,8 @@ import cv2
 import numpy as np
 
 from specdepth.camera import Intrinsics
+from specdepth.depth.wrong_depth import HEADS as WRONG_DEPTH_HEADS
+from specdepth.depth.wrong_depth import pixel_features
 from specdepth.errors import InputError
 from specdepth.nets.card import WEIGHTS_DIR
 
@@ -42,7 +44,9 @@ class Guidance:
     (width, height) the network ran at; ``seconds`` the wall time of resize + network + resize.
     ``extras``: the network's other heads at the depth's size, float32 (H, W) each —
     ``confidence`` (κ >= 0), ``reliability`` (probability that the raw depth is missing or
-    wrong), ``transparent`` (probability) — for the heads the network has."""
+    wrong), ``transparent`` (probability) — for the heads the network has. With a wrong-depth
+    classifier (:mod:`specdepth.nets.wrong_depth`) ``reliability`` is its refinement of the head
+    (1 where there is no raw depth) and ``reliability_head`` the head's own map."""
 
     normals: np.ndarray
     boundaries: np.ndarray
@@ -111,11 +115,15 @@ class GuidancePredictor:
     """
 
     def __init__(self, weights: str | Path | None = None, scale: str | float = "matched",
-                 threads: int | None = None, bf16: bool = True) -> None:
+                 threads: int | None = None, bf16: bool = True, wrong_depth: str | Path | None = "auto") -> None:
         from specdepth.nets.predict import load_predictor
+        from specdepth.nets.wrong_depth import WrongDepthClassifier, model_path
 
         self.weights = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         self.predictor = load_predictor(self.weights, bf16=bf16, threads=threads)
+        if wrong_depth == "auto":  # the classifier trained on this network's heads, when there is one
+            wrong_depth = model_path(self.weights) if model_path(self.weights).is_file() else None
+        self.wrong_depth = None if wrong_depth is None else WrongDepthClassifier(wrong_depth, threads)
         missing = {"normals", "boundary"} - set(self.predictor.outputs)
         if missing:
             raise InputError(f"{self.weights}: the network has no {' or '.join(sorted(missing))} output; "
@@ -132,6 +140,18 @@ class GuidancePredictor:
         card ``pipeline.boundary_threshold``); None: Otsu's threshold of each map."""
         value = (self.predictor.card.get("pipeline") or {}).get("boundary_threshold")
         return None if value is None else float(value)
+
+    @property
+    def heads(self) -> tuple[str, ...]:
+        """The network's outputs ("normals", "boundary" and its extra heads)."""
+        return tuple(self.predictor.outputs)
+
+    def check_heads(self, needed: tuple[str, ...], what: str) -> None:
+        """InputError naming the heads of ``needed`` this network lacks (``what`` needs them)."""
+        missing = sorted(set(needed) - set(self.heads))
+        if missing:
+            raise InputError(f"{self.weights}: the network has no {', '.join(missing)} head(s), which {what} needs; "
+                             "--removal thesis works without them")
 
     @property
     def needs_depth(self) -> bool:
@@ -156,12 +176,23 @@ class GuidancePredictor:
         normals = normals / np.maximum(np.linalg.norm(normals, axis=2, keepdims=True), 1e-12)
         boundaries = np.clip(_resize(out.pop("boundary"), (w, h)), 0.0, 1.0)
         extras = {name: _resize(value, (w, h)).astype(np.float32) for name, value in out.items()}
+        if self.wrong_depth is not None and raw_depth is not None and set(WRONG_DEPTH_HEADS) <= set(extras):
+            extras["reliability_head"] = extras["reliability"]
+            extras["reliability"] = self._wrong_depth(raw_depth, color, normals, boundaries, extras, intrinsics)
         return Guidance(normals=normals.astype(np.float32), boundaries=boundaries.astype(np.float32),
                         network_size=size, seconds=time.perf_counter() - start, extras=extras)
+
+    def _wrong_depth(self, raw, color, normals, boundaries, extras, intrinsics) -> np.ndarray:
+        """The classifier's p(raw depth wrong), 1 where there is no raw depth: float32 (H, W)."""
+        raw = np.asarray(raw, dtype=np.float32)
+        has = np.isfinite(raw) & (raw > 0)
+        features = pixel_features(raw, color, normals, boundaries, extras, intrinsics)
+        return np.where(has, self.wrong_depth.predict(features, has), 1.0).astype(np.float32)
 
     def describe(self) -> dict:
         """What the report records about the networks."""
         return {"weights": str(self.weights), "name": self.name, "backend": self.predictor.backend,
                 "sha256": self.predictor.card.get("sha256"), "scale": self.scale, "input_layout": self.predictor.layout,
                 "boundary_threshold": self.boundary_threshold,
+                "wrong_depth_classifier": None if self.wrong_depth is None else str(self.wrong_depth.path),
                 "training_fx_px": training_focal_px(self.predictor.card)}

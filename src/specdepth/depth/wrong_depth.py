@@ -1,0 +1,73 @@
+"""Which raw depth is wrong: a small per-pixel classifier on the networks' maps and the raw depth.
+
+The reliability head alone sees colour only; whether a raw depth is wrong also shows in the depth
+itself: its normals disagree with the predicted ones (the thesis's step (b) cue), it stands out
+from its neighbours, it borders holes (the D435 fails in patches), it sits on a highlight. A
+small perceptron weighs these cues per pixel (:mod:`specdepth.nets.wrong_depth`: trained on the
+generator's scenes, run by ONNX Runtime); this module computes its input.
+
+Features (:data:`FEATURES`, one (H, W) plane each, at the depth's size; windows scale with the
+focal length so that they cover the same angle as at the training camera's):
+the reliability head's logit, the transparent probability, the boundary probability, log(1 + κ),
+cos of the angle between the raw depth's normals and the predicted ones (0 where the raw depth
+has none) and whether it has them, the relative deviation of the raw depth from its local
+median, the distance to the nearest hole (log pixels), the hole fraction around the pixel, the
+colour's brightness, saturation and local maximum brightness, the raw depth (m), and the
+predicted normal's z component.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from specdepth.camera import Intrinsics
+from specdepth.depth.complete import approximate_nearest_warm_start
+from specdepth.geometry.normals import normals_from_depth
+
+FEATURES = ("reliability_logit", "transparent", "boundary", "log_kappa", "normal_agreement", "has_raw_normal",
+            "median_deviation", "log_hole_distance", "hole_fraction", "brightness", "saturation",
+            "local_max_brightness", "raw_depth", "normal_z")
+#: The heads the features read.
+HEADS = ("reliability", "transparent", "confidence")
+#: The focal length (px) the windows are sized for: the D435 at 424x240, the networks' training camera.
+REFERENCE_FX_PX = 307.5
+_MEDIAN_PX, _HOLE_WINDOW_PX, _HIGHLIGHT_PX = 5, 9, 5
+
+
+def _odd(size: float) -> int:
+    n = max(3, int(round(size)))
+    return n if n % 2 else n + 1
+
+
+def pixel_features(raw: np.ndarray, color: np.ndarray, normals: np.ndarray, boundaries: np.ndarray,
+                   extras: dict[str, np.ndarray], intrinsics: Intrinsics) -> np.ndarray:
+    """The classifier's input: float32 (len(FEATURES), H, W).
+
+    raw: (H, W) metres, 0 = none; color: uint8 (H, W, 3) RGB; normals: predicted (H, W, 3);
+    boundaries: (H, W) probability; extras: the heads of :data:`HEADS` at the depth's size.
+    """
+    missing = [h for h in HEADS if h not in extras]
+    if missing:
+        raise ValueError(f"the wrong-depth classifier needs the network heads {', '.join(missing)}")
+    scale = intrinsics.fx / REFERENCE_FX_PX
+    raw = np.where(np.isfinite(raw) & (raw > 0), raw, 0.0).astype(np.float32)
+    has = raw > 0
+    eps = 1e-4
+    r = np.clip(extras["reliability"], eps, 1 - eps)
+    raw_normals, has_normal = normals_from_depth(raw, intrinsics)
+    agreement = np.where(has_normal, np.einsum("hwc,hwc->hw", raw_normals, normals), 0.0)
+    # local median of the valid depth: holes as 0 would drag it down, so they take the nearest
+    # depth first (OpenCV's median takes 5 px at most on these types)
+    filled = approximate_nearest_warm_start(raw) if has.any() else raw
+    median = cv2.medianBlur(filled.astype(np.float32), _MEDIAN_PX)
+    deviation = np.where(has, np.clip((raw - median) / np.maximum(raw, 1e-3), -0.2, 0.2), 0.0)
+    distance = cv2.distanceTransform(has.astype(np.uint8), cv2.DIST_L2, 3) / scale
+    window = _odd(_HOLE_WINDOW_PX * scale)
+    hole_fraction = cv2.blur((~has).astype(np.float32), (window, window))
+    hsv = cv2.cvtColor(np.ascontiguousarray(color), cv2.COLOR_RGB2HSV).astype(np.float32) / 255.0
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_odd(_HIGHLIGHT_PX * scale),) * 2)
+    planes = (np.log(r / (1 - r)), extras["transparent"], boundaries, np.log1p(np.maximum(extras["confidence"], 0)),
+              agreement, has_normal, deviation * 10, np.log1p(distance), hole_fraction, hsv[..., 2], hsv[..., 1],
+              cv2.dilate(hsv[..., 2], disc), raw, normals[..., 2])
+    return np.stack([np.asarray(p, dtype=np.float32) for p in planes])
