@@ -36,11 +36,11 @@ def test_shipped_weights_are_under_60_mb_together_and_float16():
     .safetensors hold float16 and the .onnx graphs float16 weights (export-onnx --fp16)."""
     import json
 
-    from specdepth.nets.card import card_path
+    from specdepth.nets.card import card_path, shipped_classifiers
 
     files = shipped_weights()
     assert files
-    total = sum(path.stat().st_size for path in files)
+    total = sum(path.stat().st_size for path in files + shipped_classifiers())
     assert total < 60e6, f"shipped weights: {total / 1e6:.1f} MB together"
     for path in files:
         card = json.loads(card_path(path).read_text())

@@ -41,8 +41,8 @@ class LearnedRemovalConfig:
     """
 
     use_reliability: bool = True
-    reliability_midpoint: float = 0.5
-    reliability_steepness: float = 4.0
+    reliability_midpoint: float = 0.6
+    reliability_steepness: float = 12.0
     use_transparent: bool = True
     transparent_threshold: float = 0.5
     transparent_trust: float = 0.2

@@ -49,7 +49,7 @@ def metrics_table(methods: dict, rows: dict, region: str) -> list[str]:
 
 
 STEP_TITLES = {"boundary": "(a) boundaries", "normal_angle": "(b) normal disagreement", "opening": "(c) opening",
-               "any": "all steps"}
+               "dropped": "learned: data weight 0", "any": "all steps"}
 
 
 def removal_table(removal: dict, methods: dict | None = None) -> list[str]:
@@ -181,8 +181,9 @@ def render_report(result: dict) -> str:
         if ds.get("unanchored"):
             out += [f"### {name}: unanchored pixels", "",
                     "Pixels the solver could not tie to any observed depth (closed by boundaries, all their depth "
-                    "removed or missing): their depth drifts towards 0 m. Mean share per frame, and in how many "
-                    "frames there were any.", "",
+                    "removed or missing): the energy alone pulls them towards 0 m, so every method but "
+                    "\"learned − island fill\" fills them from the boundary-free energy given their surroundings. "
+                    "Mean share per frame, and in how many frames there were any.", "",
                     "| method | all pixels [%] | frames with any | object pixels [%] | frames with any |",
                     "|---|---:|---:|---:|---:|"]
             for key, regions in ds["unanchored"].items():

@@ -66,7 +66,11 @@ METHODS = (
            "default before the learned removal)"),
     Method("thesis_all_steps", "thesis removal, 3 steps", False,
            "the thesis's three steps (a) + (b) normal disagreement + (c) on the predicted guidance"),
-    Method("no_reliability", "learned − reliability", False, "the learned removal without the reliability head"),
+    Method("head_reliability", "learned, head only", False,
+           "the learned removal reading the network's reliability head itself, not the wrong-depth classifier's "
+           "refinement of it"),
+    Method("no_reliability", "learned − reliability", False,
+           "the learned removal without any reliability (head or classifier): data weights 1 but the transparent rule"),
     Method("no_transparent_rule", "learned − transparent rule", False,
            "the learned removal without dropping raw depth inside the transparent mask"),
     Method("no_confidence", "learned − normal confidence", False, "the learned removal, normal term unweighted"),
@@ -90,7 +94,8 @@ GuideFn = Callable[[np.ndarray, Intrinsics, np.ndarray], Guidance]
 def pipeline_variants(base: CorrectionConfig) -> dict[str, tuple[CorrectionConfig, str]]:
     """method key -> (config, guidance) of every pipeline method; guidance "predicted" (the
     networks'), "true" (ground-truth normals and boundaries) or "true normals" (with the predicted
-    boundaries). With predicted normals the config that runs is ``config.for_predicted_normals()``,
+    boundaries); "predicted, head" is the predicted guidance with the network's own reliability
+    head in place of the wrong-depth classifier's map. With predicted normals the config that runs is ``config.for_predicted_normals()``,
     as in :func:`specdepth.pipeline.correct_frame` (the shipped default turns step (b) off).
     ``base`` is the full pipeline; the learned ablations switch one part of its learned removal off."""
     learned = replace(base, removal="learned")
@@ -101,6 +106,7 @@ def pipeline_variants(base: CorrectionConfig) -> dict[str, tuple[CorrectionConfi
         "full": (base, "predicted"),
         "thesis": (replace(base, removal="thesis"), "predicted"),
         "thesis_all_steps": (three_steps, "predicted"),
+        "head_reliability": (learned, "predicted, head"),
         "no_reliability": (replace(learned, learned=replace(learned.learned, use_reliability=False)), "predicted"),
         "no_transparent_rule": (replace(learned, learned=replace(learned.learned, use_transparent=False)), "predicted"),
         "no_confidence": (replace(learned, learned=replace(learned.learned, use_confidence=False)), "predicted"),
@@ -193,14 +199,18 @@ class Evaluator:
         t0 = time.perf_counter()
         guidance = self.guide(frame.color, frame.intrinsics, frame.raw)
         timings["networks"] = time.perf_counter() - t0
-        sources = {"predicted": (guidance.normals, guidance.boundaries),
+        head_extras = dict(guidance.extras)
+        if "reliability_head" in head_extras:
+            head_extras["reliability"] = head_extras["reliability_head"]
+        sources = {"predicted": (guidance.normals, guidance.boundaries), "predicted, head": (guidance.normals, guidance.boundaries),
                    "true": (frame.true_normals, frame.true_boundaries),
                    "true normals": (frame.true_normals, guidance.boundaries)}
         for key, (config, source) in self.variants.items():
             normals, boundaries = sources[source]
-            if source == "predicted":
+            if source.startswith("predicted"):
                 config = config.for_predicted_normals()
-            result = correct_depth(frame.raw, normals, boundaries, frame.intrinsics, config, guidance.extras)
+            extras = head_extras if source == "predicted, head" else guidance.extras
+            result = correct_depth(frame.raw, normals, boundaries, frame.intrinsics, config, extras)
             maps[key] = result.completed
             if key == "full":
                 maps["full_cleaned"] = result.cleaned
@@ -212,7 +222,7 @@ class Evaluator:
                 unanchored[key] = {region: float(result.completion.unanchored[frame.regions[region]].mean())
                                    if frame.regions[region].any() else None for region in ("all", "objects")}
             t = dict(result.timings)
-            if source == "predicted":
+            if source.startswith("predicted"):
                 t["total"] += timings["networks"]
             timings[key] = t
         metrics = {m.key: region_metrics(maps[m.key], frame, m.sparse) for m in METHODS}

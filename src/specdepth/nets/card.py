@@ -124,6 +124,18 @@ def verify_hash(weights: str | Path, card: dict) -> str:
     return actual
 
 
+#: The wrong-depth classifier trained on a network's heads lives beside it as <network>WRONG_DEPTH_SUFFIX
+#: (:mod:`specdepth.nets.wrong_depth`); it has no card file (its card is in the ONNX metadata).
+WRONG_DEPTH_SUFFIX = ".wrong-depth.onnx"
+
+
 def shipped_weights() -> list[Path]:
-    """The .safetensors and .onnx files shipped in ``specdepth/nets/weights/``."""
-    return sorted(p for p in WEIGHTS_DIR.glob("*") if p.suffix in (".safetensors", ".onnx"))
+    """The networks' .safetensors and .onnx files shipped in ``specdepth/nets/weights/`` (not the
+    wrong-depth classifiers beside them: :func:`shipped_classifiers`)."""
+    return sorted(p for p in WEIGHTS_DIR.glob("*") if p.suffix in (".safetensors", ".onnx")
+                  and not p.name.endswith(WRONG_DEPTH_SUFFIX))
+
+
+def shipped_classifiers() -> list[Path]:
+    """The wrong-depth classifiers shipped in ``specdepth/nets/weights/``."""
+    return sorted(WEIGHTS_DIR.glob("*" + WRONG_DEPTH_SUFFIX))

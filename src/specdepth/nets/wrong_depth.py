@@ -21,10 +21,11 @@ import numpy as np
 
 from specdepth.depth.wrong_depth import FEATURES, pixel_features
 from specdepth.errors import InputError
+from specdepth.nets.card import WRONG_DEPTH_SUFFIX
 from specdepth.nets.runs import seed_for
 from specdepth.truth import WRONG_DEPTH_M
 
-SUFFIX = ".wrong-depth.onnx"
+SUFFIX = WRONG_DEPTH_SUFFIX
 
 
 def model_path(network_weights: str | Path) -> Path:

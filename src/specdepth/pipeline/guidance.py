@@ -178,16 +178,30 @@ class GuidancePredictor:
         extras = {name: _resize(value, (w, h)).astype(np.float32) for name, value in out.items()}
         if self.wrong_depth is not None and raw_depth is not None and set(WRONG_DEPTH_HEADS) <= set(extras):
             extras["reliability_head"] = extras["reliability"]
-            extras["reliability"] = self._wrong_depth(raw_depth, color, normals, boundaries, extras, intrinsics)
+            extras["reliability"] = self._wrong_depth(raw_depth, color, normals, boundaries, extras, intrinsics, size)
         return Guidance(normals=normals.astype(np.float32), boundaries=boundaries.astype(np.float32),
                         network_size=size, seconds=time.perf_counter() - start, extras=extras)
 
-    def _wrong_depth(self, raw, color, normals, boundaries, extras, intrinsics) -> np.ndarray:
-        """The classifier's p(raw depth wrong), 1 where there is no raw depth: float32 (H, W)."""
+    def _wrong_depth(self, raw, color, normals, boundaries, extras, intrinsics, size) -> np.ndarray:
+        """The classifier's p(raw depth wrong), 1 where there is no raw depth: float32 (H, W).
+
+        It runs at the network's size ``size`` (w, h) when that is smaller (the scale it was
+        trained at; a 1280x720 frame costs a ninth), and its map is resized back bilinearly."""
         raw = np.asarray(raw, dtype=np.float32)
+        h, w = raw.shape
         has = np.isfinite(raw) & (raw > 0)
-        features = pixel_features(raw, color, normals, boundaries, extras, intrinsics)
-        return np.where(has, self.wrong_depth.predict(features, has), 1.0).astype(np.float32)
+        if size[0] * size[1] < w * h:
+            small_raw = cv2.resize(raw, size, interpolation=cv2.INTER_NEAREST)
+            small_n = _resize(normals, size)
+            small_n /= np.maximum(np.linalg.norm(small_n, axis=2, keepdims=True), 1e-12)
+            maps = {k: _resize(v, size) for k, v in extras.items()}
+            features = pixel_features(small_raw, _resize(color, size), small_n, _resize(boundaries, size), maps,
+                                      intrinsics.scaled(*size))
+            # every pixel (holes too): a map of 0 in the holes would bleed "right" into their borders
+            p = cv2.resize(self.wrong_depth.predict(features), (w, h), interpolation=cv2.INTER_LINEAR)
+        else:
+            p = self.wrong_depth.predict(pixel_features(raw, color, normals, boundaries, extras, intrinsics), has)
+        return np.where(has, np.clip(p, 0.0, 1.0), 1.0).astype(np.float32)
 
     def describe(self) -> dict:
         """What the report records about the networks."""
