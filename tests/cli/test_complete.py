@@ -428,3 +428,41 @@ def test_hole_region_no_observed_depth_reaches_is_written_as_no_depth(tmp_path):
     depth = np.load(filled / "depth_completed.npy")
     assert (depth > 0).all() and read_report(filled / "report.json")["solver"]["unanchored_filled"] is True
     assert rmse_mm(depth, scene.depth, unobserved) < 0.2 * rmse_mm(npy, scene.depth, unobserved)
+
+
+# --------------------------------------------------------------------------------------------
+# --removal: weights without the learned removal's heads are one line (which heads, that
+# --removal thesis works), exit 2, nothing written; the thesis's removal runs on them.
+
+
+@pytest.fixture(scope="module")
+def plain_weights(tmp_path_factory):
+    """A random tiny joint network with normals and boundary only (no extra heads)."""
+    pytest.importorskip("torch")
+    pytest.importorskip("segmentation_models_pytorch")
+    from specdepth.nets.models import build_model, save_weights
+
+    model = build_model("joint", encoder="tu-resnet10t", decoder_channels=(16, 16, 8, 8, 8), seed=0, heads=()).eval()
+    path = tmp_path_factory.mktemp("plain") / "joint-plain.safetensors"
+    save_weights(model, path, {"input": {"mean": [0.5] * 3, "std": [0.25] * 3}}, half=False)
+    return path
+
+
+def test_weights_without_the_heads_say_which_and_what_works(tmp_path, plain_weights, capfd):
+    files = write_frame(tmp_path / "in", make_tabletop_scene(96, 64, 1))
+    argv = ["complete", "--color", str(files["color"]), "--depth", str(files["depth"]), "--intrinsics",
+            str(files["intrinsics"]), "--weights", str(plain_weights)]
+    out = tmp_path / "out"
+    line = assert_one_line_error(main(argv + ["-o", str(out)]), capfd.readouterr().err, plain_weights.name)
+    assert "confidence, reliability, transparent" in line and "--removal thesis" in line
+    assert_no_output(out, tmp_path)
+    assert main(argv + ["--removal", "thesis", "-o", str(out)]) == 0
+    assert (out / "report.json").is_file()
+
+
+def test_no_cleanup_contradicting_removal_is_refused(tmp_path, capfd):
+    files = write_frame(tmp_path / "in", make_tabletop_scene(96, 64, 1))
+    argv = ["complete", "--color", str(files["color"]), "--depth", str(files["depth"]), "--intrinsics",
+            str(files["intrinsics"]), "--no-cleanup", "--removal", "thesis", "-o", str(tmp_path / "out")]
+    line = assert_one_line_error(main(argv), capfd.readouterr().err, None)
+    assert "--no-cleanup" in line and "--removal thesis" in line

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from specdepth.cli.main import main
 from specdepth.io import read_color, read_depth
@@ -39,3 +40,22 @@ def test_demo_corrects_the_bundled_frames_and_beats_the_baselines(tmp_path, capf
     figure = read_color(out / "demo_comparison.png")  # 3 rows: colour | raw | cleaned | completed | truth
     assert figure.shape[0] > 2 * figure.shape[1] / 5 and figure.std() > 10
     assert np.unique(figure.reshape(-1, 3), axis=0).shape[0] > 100
+
+
+def test_thesis_removal_reproduces_the_result_before_the_learned_one():
+    """``removal="thesis"`` is the pipeline as it was before the learned removal (main at 55f4149,
+    whose `specdepth demo` gave these object RMSEs on the three bundled frames, and the same depth
+    maps to the bit: no region there is left unanchored, so the island fill changes nothing)."""
+    from specdepth.cli.demo import DEMO_DATA
+    from specdepth.eval.datasets import generator_sources
+    from specdepth.eval.runner import region_metrics
+    from specdepth.pipeline import CorrectionConfig, GuidancePredictor, correct_frame
+
+    predictor = GuidancePredictor(threads=1)
+    before_mm = {"000000": 64.214, "000001": 30.313, "000002": 33.451}
+    for source in generator_sources(DEMO_DATA, dataset="demo"):
+        frame = source.load()
+        result = correct_frame(frame.color, frame.raw, frame.intrinsics, CorrectionConfig(removal="thesis"), predictor)
+        rmse = region_metrics(result.completed, frame, sparse=False)["objects"]["rmse"]
+        assert 1000 * rmse == pytest.approx(before_mm[frame.name], abs=0.01), frame.name
+        assert result.completion.unanchored.sum() == 0

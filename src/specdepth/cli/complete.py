@@ -320,9 +320,12 @@ def _input_mode(args: argparse.Namespace) -> str:
 def run(args: argparse.Namespace) -> int:
     """Every input is checked (files read, the .bag opened, the frame folders listed) before the
     networks load."""
+    from specdepth.pipeline.guidance import check_card_heads
+
     mode = _input_mode(args)
     config = config_from_args(args)
     scale = network_scale_arg(args.network_scale)
+    check_card_heads(args.weights, config.needed_heads(), f"--removal {config.removal}")
     if mode == "bag":
         return run_bag(args, config, scale)
     if mode == "frames":

@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from specdepth.eval.runner import Evaluator
     from specdepth.eval.suite import run_suite
     from specdepth.pipeline import CorrectionConfig
+    from specdepth.pipeline.guidance import check_card_heads
 
     specs = _dataset_specs(args)
     if args.output.exists() and not args.output.is_dir():
@@ -115,9 +116,10 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise InputError(f"--boundary-threshold: {err}") from None
     scale = network_scale_arg(args.network_scale)
+    check_card_heads(args.weights, replace(config, removal="learned").needed_heads(), "the evaluation's learned rows")
     compile_kernels()
     # every method runs, the learned removal's ablations too: the network needs its heads whatever --removal says
-    predictor = load_guidance(args.weights, scale, args.threads, replace(config, removal="learned"))
+    predictor = load_guidance(args.weights, scale, args.threads)
     config = config.for_network_boundaries(predictor.boundary_threshold)
     out_dir = prepare_output_dir(args.output, [], ())
     evaluator = Evaluator(predictor.predict, config, describe=predictor.describe())

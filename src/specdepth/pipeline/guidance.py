@@ -106,6 +106,26 @@ def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR)
 
 
+def check_heads(weights: Path, heads, needed: tuple[str, ...], what: str) -> None:
+    """InputError naming the heads of ``needed`` not among ``heads`` (the outputs of the network
+    ``weights``), which ``what`` needs."""
+    missing = sorted(set(needed) - set(heads))
+    if missing:
+        raise InputError(f"{weights}: the network has no {', '.join(missing)} head(s), which {what} needs; "
+                         "--removal thesis works without them")
+
+
+def check_card_heads(weights: str | Path | None, needed: tuple[str, ...], what: str) -> None:
+    """:func:`check_heads` from the model card alone (cheap: before any input is read or any
+    network loaded); ``weights`` None = the shipped network."""
+    if not needed:
+        return
+    from specdepth.nets.card import card_heads, read_card
+
+    path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+    check_heads(path, card_heads(read_card(path)), needed, what)
+
+
 class GuidancePredictor:
     """A loaded network plus the scale policy; :meth:`predict` gives :class:`Guidance`.
 
@@ -148,10 +168,7 @@ class GuidancePredictor:
 
     def check_heads(self, needed: tuple[str, ...], what: str) -> None:
         """InputError naming the heads of ``needed`` this network lacks (``what`` needs them)."""
-        missing = sorted(set(needed) - set(self.heads))
-        if missing:
-            raise InputError(f"{self.weights}: the network has no {', '.join(missing)} head(s), which {what} needs; "
-                             "--removal thesis works without them")
+        check_heads(self.weights, self.heads, needed, what)
 
     @property
     def needs_depth(self) -> bool:
