@@ -2,6 +2,7 @@
 
     python benchmarks/pipeline.py [--data DIR] [--sizes 424x240,640x480,848x480,1280x720]
                                   [--frames 3] [--repeats 3] [--threads 2] [--backends torch,onnx]
+                                  [--removal learned|thesis|none]
 
 Inputs: frames of a generated dataset with simulated D435 raw depth (``specdepth generate
 --sensor stereo``; default: the first frames of DIR), resized to each size (colour by area /
@@ -11,7 +12,9 @@ then timed --repeats times; the table shows the median over frames of the median
 Backends: "torch" (the shipped .safetensors, bf16 autocast) and "onnx" (the shipped .onnx, ONNX
 Runtime, the default of ``specdepth complete``). The network runs at the training
 camera's scale ("matched", the default of ``specdepth complete``).
-Targets (issue 6): total <= 0.15 s at 424x240, <= 0.6 s at 1280x720, on 2 CPU cores.
+The default correction (the learned removal: all heads, the wrong-depth classifier, the solve
+and its island fill) unless --removal says otherwise. Targets (issue 15): total <= 0.1 s at
+424x240, <= 0.6 s at 1280x720, on 2 CPU cores.
 Run it on a quiet machine: other processes on the 2 cores wreck the timings.
 """
 
@@ -26,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-TARGET_S = {(424, 240): 0.15, (1280, 720): 0.6}
+TARGET_S = {(424, 240): 0.1, (1280, 720): 0.6}
 
 
 def parse_sizes(text: str) -> list[tuple[int, int]]:
@@ -72,17 +75,17 @@ def predictor_for(backend: str, threads: int):
     return GuidancePredictor(WEIGHTS_DIR / (DEFAULT_WEIGHTS.stem + ".onnx"), threads=threads)
 
 
-def time_case(predictor, frame, repeats: int) -> dict[str, float]:
+def time_case(predictor, frame, repeats: int, config) -> dict[str, float]:
     from specdepth.pipeline import correct_frame
 
     color, depth, intrinsics = frame
-    correct_frame(color, depth, intrinsics, predictor=predictor)  # warm-up
+    correct_frame(color, depth, intrinsics, config, predictor=predictor)  # warm-up
     runs = []
     for _ in range(repeats):
         start = time.perf_counter()
-        result = correct_frame(color, depth, intrinsics, predictor=predictor)
+        result = correct_frame(color, depth, intrinsics, config, predictor=predictor)
         wall = time.perf_counter() - start
-        runs.append({**result.timings, "wall": wall})
+        runs.append({"wrong_depth_classifier": 0.0, **result.timings, "wall": wall})
     return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
 
 
@@ -94,27 +97,31 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--backends", default="torch,onnx")
+    ap.add_argument("--removal", default="learned", choices=("learned", "thesis", "none"))
     args = ap.parse_args()
+    from specdepth.pipeline import CorrectionConfig
+
+    config = CorrectionConfig(removal=args.removal)
     cv2.setNumThreads(args.threads)
     frames = load_frames(args.data, args.frames)
     rows = []
     for backend in args.backends.split(","):
         predictor = predictor_for(backend, args.threads)
         for size in parse_sizes(args.sizes):
-            cases = [time_case(predictor, resized(f, size), args.repeats) for f in frames]
+            cases = [time_case(predictor, resized(f, size), args.repeats, config) for f in frames]
             med = {k: statistics.median(c[k] for c in cases) for k in cases[0]}
             color, depth, intrinsics = resized(frames[0], size)
             net_size = predictor.predict(color, intrinsics, depth).network_size
             rows.append((backend, size, net_size, med))
-    print(f"\nPipeline latency, median over {len(frames)} frame(s) x {args.repeats} repeats, "
-          f"{args.threads} threads (seconds)\n")
-    print("| backend | size | network input | networks | removal | optimisation | total | target |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"\nPipeline latency (--removal {args.removal}), median over {len(frames)} frame(s) x {args.repeats} "
+          f"repeats, {args.threads} threads (seconds; networks include the wrong-depth classifier)\n")
+    print("| backend | size | network input | networks | of them classifier | removal | optimisation | total | target |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for backend, (w, h), (nw, nh), med in rows:
         target = TARGET_S.get((w, h))
         verdict = "" if target is None else f"{target:.2f} {'met' if med['total'] <= target else 'missed'}"
-        print(f"| {backend} | {w}x{h} | {nw}x{nh} | {med['networks']:.3f} | {med['removal']:.3f} | "
-              f"{med['optimisation']:.3f} | {med['total']:.3f} | {verdict} |")
+        print(f"| {backend} | {w}x{h} | {nw}x{nh} | {med['networks']:.3f} | {med['wrong_depth_classifier']:.3f} | "
+              f"{med['removal']:.3f} | {med['optimisation']:.3f} | {med['total']:.3f} | {verdict} |")
 
 
 if __name__ == "__main__":

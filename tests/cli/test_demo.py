@@ -30,8 +30,10 @@ def test_demo_corrects_the_bundled_frames_and_beats_the_baselines(tmp_path, capf
         depth = read_depth(out / frame / "depth_completed.npy")
         assert depth.shape == (240, 424) and (depth > 0).mean() > 0.99
     mean = metrics["mean_over_frames"]
-    objects = {m: mean[m]["objects"]["rmse"] for m in ("raw", "telea", "zhang_funkhouser", "completed")}
-    # measured at 15:50 on 2026-12-16: raw 48.0 (valid pixels only), Telea 47.9, Z&F 45.0, ours 40.7 mm
+    objects = {m: mean[m]["objects"]["rmse"] for m in ("raw", "telea", "zhang_funkhouser", "thesis", "completed")}
+    # measured on 2026-12-23 (learned removal): raw 48.0 (valid pixels only), Telea 47.9, Z&F 45.7,
+    # thesis removal 42.7, ours 43.9 mm (the demo frames are of the stereo sensor model, the
+    # wrong-depth classifier learned on the rules model's)
     assert objects["completed"] < min(objects["telea"], objects["zhang_funkhouser"])
     assert objects["completed"] < 0.046
     assert mean["completed"]["all"]["coverage"] == 1.0 > mean["raw"]["all"]["coverage"]

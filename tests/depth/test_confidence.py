@@ -40,14 +40,16 @@ def test_confidences_of_hand_made_heads():
     config = LearnedRemovalConfig(reliability_midpoint=0.6, reliability_steepness=8.0, confidence_angle_deg=20.0,
                                   transparent_trust=0.05)
     c = learned_confidences(raw, extras, config)
-    assert c.data[0, 0] > 0.999 and c.data[0, 1] < 1e-4
+    assert c.data[0, 0] > 0.999
+    assert c.data[0, 1] == 0.0  # p = 0.95: c = 5e-5, below MIN_DATA_WEIGHT
     assert c.data[0, 2] == 0.0 and c.data[0, 3] == 0.0  # no raw depth; transparent, not trusted (0.1 > 0.05)
-    assert c.dropped.tolist() == [[False, False, False, True]] and c.transparent[0, 3]
+    assert c.dropped.tolist() == [[False, True, False, True]] and c.transparent[0, 3]
+    assert learned_confidences(raw, extras, LearnedRemovalConfig(reliability_midpoint=0.95)).data[0, 1] == pytest.approx(0.5, abs=1e-5)
     theta = expected_angle(extras["confidence"])
     np.testing.assert_allclose(c.normals, 1 / (1 + (theta / math.radians(20)) ** 2), rtol=1e-5)
     assert c.normals[0, 0] < 0.2 and c.normals[0, 3] > 0.999
     trusted = learned_confidences(raw, extras, LearnedRemovalConfig(transparent_trust=0.2))
-    assert trusted.data[0, 3] > 0 and not trusted.dropped.any()
+    assert trusted.data[0, 3] > 0 and not trusted.dropped[0, 3]
     off = learned_confidences(raw, extras, LearnedRemovalConfig(use_reliability=False, use_transparent=False,
                                                                 use_confidence=False))
     assert off.normals is None and off.data.tolist() == [[1.0, 1.0, 0.0, 1.0]]

@@ -61,7 +61,7 @@ def test_depth_marked_wrong_is_replaced_and_the_rest_kept(scene):
                          CorrectionConfig(removal="none"))
     err = lambda d: float(np.sqrt(np.mean((d[wrong] - scene.depth[wrong]) ** 2)))  # noqa: E731
     assert err(learned.completed) < 0.2 * err(none.completed)
-    assert learned.confidences.data[wrong].max() < 1e-6  # p = 0.99: next to no data weight left
+    assert learned.confidences.dropped[wrong].all()  # p = 0.99: a data weight below MIN_DATA_WEIGHT, so 0
     right = (scene.raw_depth > 0) & ~wrong
     assert np.mean(np.abs(learned.completed[right] - scene.raw_depth[right]) <= 0.005) > 0.99
 

@@ -16,7 +16,11 @@ completion energy (:mod:`specdepth.depth.energy`) are weighted:
   error from the confidence head's kappa (:func:`expected_angle`), theta_0 =
   ``confidence_angle_deg``: a normal expected to be theta_0 off counts half.
 
-The energy stays quadratic, so the solver and its speed are unchanged.
+A data weight below :data:`MIN_DATA_WEIGHT` counts as 0: so slight a pull cannot hold a region
+that only it ties to the observed depth (the energy would shrink such a region towards 0 m),
+while the solver would count it as anchored; at 0 the region is an island and is filled
+(:func:`specdepth.depth.complete.complete_depth`). The energy stays quadratic, so the solver and
+its speed are unchanged.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+#: Data weights c_p below this are 0 (at the default settings: p(wrong) above about 0.73).
+MIN_DATA_WEIGHT = 1e-3
 #: The heads each part of the learned removal reads (``Guidance.extras``).
 HEADS = {"use_reliability": "reliability", "use_transparent": "transparent", "use_confidence": "confidence"}
 
@@ -134,7 +140,7 @@ def learned_confidences(raw: np.ndarray, extras: dict[str, np.ndarray],
         transparent = np.nan_to_num(extras["transparent"], nan=0.0) > config.transparent_threshold
         trusted = reliability < config.transparent_trust if reliability is not None else np.zeros(shape, bool)
         data[transparent & ~trusted] = 0.0
-    data[~has_raw] = 0.0
+    data[~has_raw | (data < MIN_DATA_WEIGHT)] = 0.0
     normals = None
     if config.use_confidence:
         theta = expected_angle(np.nan_to_num(extras["confidence"], nan=0.0))

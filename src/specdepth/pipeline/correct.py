@@ -174,20 +174,22 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     color: uint8 (H, W, 3) RGB aligned with ``depth`` (H, W) metres (0 = none); intrinsics of
     that size. ``normals`` / ``boundaries`` given as arrays override the networks'. The networks
     run unless both are given and the removal needs none of their heads (the learned removal
-    does: its confidences come from them). timings: networks, removal, optimisation, total.
+    does: its confidences come from them). timings: networks (wrong_depth_classifier, a part of
+    it, when the networks ran), removal, optimisation, total.
     Predicted normals switch the thesis's step (b) off unless ``config.normals_step_on_predicted``
     (see :class:`CorrectionConfig`); predicted boundaries are thresholded at the network's own
     threshold unless the config sets one. ``result.config`` is the config that ran and
     ``result.report()`` the record report.json holds.
     """
     t0 = time.perf_counter()
-    networks, extras = None, None
+    networks, extras, classifier_s = None, None, None
     if normals is None or boundaries is None or config.needed_heads():
         if predictor is None:
             needs = "the learned removal's confidences" if config.needed_heads() else "normals and boundaries"
             raise ValueError(f"correct_frame needs a predictor for {needs} (or removal 'thesis' with both maps given)")
-        guidance = predictor.predict(color, intrinsics, depth)
-        extras = guidance.extras
+        refine = config.removal == "learned" and config.learned.use_reliability  # only it reads the classifier
+        guidance = predictor.predict(color, intrinsics, depth, refine_reliability=refine)
+        extras, classifier_s = guidance.extras, guidance.wrong_depth_seconds
         normals = guidance.normals if normals is None else normals
         boundaries = guidance.boundaries if boundaries is None else boundaries
         networks = {**predictor.describe(), "network_size": list(guidance.network_size)}
@@ -201,4 +203,6 @@ def correct_frame(color: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
     result.config = config
     result.timings = {"networks": t1 - t0, "removal": result.timings["removal"],
                       "optimisation": result.timings["optimisation"], "total": time.perf_counter() - t0}
+    if classifier_s is not None:
+        result.timings["wrong_depth_classifier"] = classifier_s  # a part of "networks"
     return result

@@ -53,6 +53,7 @@ class Guidance:
     network_size: tuple[int, int]
     seconds: float
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    wrong_depth_seconds: float = 0.0  # of ``seconds``: the wrong-depth classifier (features + perceptron)
 
 
 def training_focal_px(card: dict) -> float | None:
@@ -175,9 +176,11 @@ class GuidancePredictor:
         """True for RGB-D networks (model card input layout "rgbd"): :meth:`predict` needs the raw depth."""
         return self.predictor.layout == "rgbd"
 
-    def predict(self, color: np.ndarray, intrinsics: Intrinsics, raw_depth: np.ndarray | None = None) -> Guidance:
+    def predict(self, color: np.ndarray, intrinsics: Intrinsics, raw_depth: np.ndarray | None = None,
+                refine_reliability: bool = True) -> Guidance:
         """color: uint8 (H, W, 3) RGB aligned with the depth; intrinsics: of that (H, W);
-        raw_depth: float32 (H, W) metres, 0 = none (needed by RGB-D networks, ignored by RGB ones)."""
+        raw_depth: float32 (H, W) metres, 0 = none (needed by RGB-D networks and by the wrong-depth
+        classifier). ``refine_reliability``: run the classifier (when there is one and a raw depth)."""
         start = time.perf_counter()
         h, w = color.shape[:2]
         factor = network_scale(intrinsics, self.predictor.card, self.scale)
@@ -193,11 +196,15 @@ class GuidancePredictor:
         normals = normals / np.maximum(np.linalg.norm(normals, axis=2, keepdims=True), 1e-12)
         boundaries = np.clip(_resize(out.pop("boundary"), (w, h)), 0.0, 1.0)
         extras = {name: _resize(value, (w, h)).astype(np.float32) for name, value in out.items()}
-        if self.wrong_depth is not None and raw_depth is not None and set(WRONG_DEPTH_HEADS) <= set(extras):
+        classifier_start = time.perf_counter()
+        if (refine_reliability and self.wrong_depth is not None and raw_depth is not None
+                and set(WRONG_DEPTH_HEADS) <= set(extras)):
             extras["reliability_head"] = extras["reliability"]
             extras["reliability"] = self._wrong_depth(raw_depth, color, normals, boundaries, extras, intrinsics, size)
+        end = time.perf_counter()
         return Guidance(normals=normals.astype(np.float32), boundaries=boundaries.astype(np.float32),
-                        network_size=size, seconds=time.perf_counter() - start, extras=extras)
+                        network_size=size, seconds=end - start, extras=extras,
+                        wrong_depth_seconds=end - classifier_start)
 
     def _wrong_depth(self, raw, color, normals, boundaries, extras, intrinsics, size) -> np.ndarray:
         """The classifier's p(raw depth wrong), 1 where there is no raw depth: float32 (H, W).
