@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# One command: generate the data, train the joint network, evaluate it, export it.
+# One command: generate the data, train the joint network, evaluate it, export it, and train its
+# wrong-depth classifier (the learned removal's reliability).
 #
 #   scripts/train_network.sh [WORK_DIR]          (default runs/network)
 #
 # Resumable: run the same command again after an interruption. Finished samples are skipped by
 # `generate`, training continues from its last checkpoint (`train --resume`; a larger EPOCHS
-# continues a finished run), and evaluation and export rerun only when the weights are newer
-# than their outputs. Every setting is an
+# continues a finished run), and evaluation, export and the classifier rerun only when the
+# weights are newer than their outputs. Every setting is an
 # environment variable (defaults: the 2-core CPU recipe of docs/nets/training.md, about 3 hours):
 #
-#   DATA=DIR            datasets (default WORK_DIR/data): train/, val/, test/, test_heldout/
-#   SEED=S              training-set seed; val S+900, test S+800, held-out shapes S+950 (default 14000)
-#   TRAIN_COUNT=N       training scenes (400); VAL_COUNT (60), TEST_COUNT (60), HELDOUT_COUNT (30)
+#   DATA=DIR            datasets (default WORK_DIR/data): train/, val/, test/, test_heldout/, classifier_train/
+#   SEED=S              training-set seed; val S+900, test S+800, held-out shapes S+950, the classifier's
+#                       scenes S+1000 (scenes the network does not learn on) (default 14000)
+#   TRAIN_COUNT=N       training scenes (400); VAL_COUNT (60), TEST_COUNT (60), HELDOUT_COUNT (30),
+#                       CLASSIFIER_COUNT (400)
 #   CAMERA=PRESET       generator camera (d435_424x240); SENSOR=rules|stereo (rules)
 #   GEN_WORKERS=K       render processes (2)
 #   NAME=RUN            run folder name under WORK_DIR (joint)
@@ -23,7 +26,7 @@
 #   DEVICE=cpu|cuda     (cpu); BF16=1 for bfloat16 autocast (GPUs, CPUs with AMX); THREADS=T (torch's default)
 #   TRAIN_ARGS="..."    further `specdepth train joint` flags
 #   CLEARGRASP=DIR      real ClearGrasp D435 frames to score as well (optional)
-#   STEPS=...           which of generate,train,eval,export to run (all)
+#   STEPS=...           which of generate,train,eval,export,classifier to run (all)
 #   ONNX_ARGS="..."     `specdepth export-onnx` flags (--fp16: float16 weights, half the file)
 #   SPECDEPTH=CMD       the specdepth command (specdepth)
 #
@@ -37,6 +40,7 @@ TRAIN_COUNT=${TRAIN_COUNT:-400}
 VAL_COUNT=${VAL_COUNT:-60}
 TEST_COUNT=${TEST_COUNT:-60}
 HELDOUT_COUNT=${HELDOUT_COUNT:-30}
+CLASSIFIER_COUNT=${CLASSIFIER_COUNT:-400}
 CAMERA=${CAMERA:-d435_424x240}
 SENSOR=${SENSOR:-rules}
 GEN_WORKERS=${GEN_WORKERS:-2}
@@ -57,7 +61,7 @@ BF16=${BF16:-0}
 THREADS=${THREADS:-}
 TRAIN_ARGS=${TRAIN_ARGS:-}
 CLEARGRASP=${CLEARGRASP:-}
-STEPS=${STEPS:-generate,train,eval,export}
+STEPS=${STEPS:-generate,train,eval,export,classifier}
 SPECDEPTH=${SPECDEPTH:-specdepth}
 ONNX_ARGS=${ONNX_ARGS---fp16}
 
@@ -73,6 +77,9 @@ if want generate; then
     $SPECDEPTH generate -o "$DATA/train" --count "$TRAIN_COUNT" --seed "$SEED" "${common[@]}"
     $SPECDEPTH generate -o "$DATA/test" --count "$TEST_COUNT" --seed $((SEED + 800)) "${common[@]}"
     $SPECDEPTH generate -o "$DATA/test_heldout" --count "$HELDOUT_COUNT" --seed $((SEED + 950)) --shapes heldout "${common[@]}"
+    if want classifier; then
+        $SPECDEPTH generate -o "$DATA/classifier_train" --count "$CLASSIFIER_COUNT" --seed $((SEED + 1000)) "${common[@]}"
+    fi
 fi
 
 # train.done holds the epoch count of a finished run: a rerun with the same EPOCHS skips training
@@ -115,5 +122,15 @@ if want export && [[ ! "${WEIGHTS%.safetensors}.onnx" -nt "$WEIGHTS" ]]; then
     say "exporting $WEIGHTS to ONNX"
     # shellcheck disable=SC2086  # ONNX_ARGS is a list of flags
     $SPECDEPTH export-onnx --weights "$WEIGHTS" $ONNX_ARGS
+fi
+
+ONNX="${WEIGHTS%.safetensors}.onnx"
+CLASSIFIER="${WEIGHTS%.safetensors}.wrong-depth.onnx"
+if want classifier && [[ ! "$CLASSIFIER" -nt "$ONNX" ]]; then
+    say "training the wrong-depth classifier of $ONNX on $DATA/classifier_train"
+    threads=()
+    [[ -n "$THREADS" ]] && threads=(--threads "$THREADS")
+    $SPECDEPTH train-classifier --data "$DATA/classifier_train" --val "$DATA/val" --network "$ONNX" \
+        -o "$CLASSIFIER" "${threads[@]}"
 fi
 say "done: $WEIGHTS"

@@ -96,3 +96,14 @@ def test_shipped_classifier_beats_the_reliability_head():
     head = roc_auc(guidance.extras["reliability_head"][has], scene.wrong_mask[has])
     assert classifier > 0.88 and classifier > head + 0.05
     assert (guidance.extras["reliability"][~has] == 1.0).all()
+
+
+def test_train_classifier_command_refuses_a_missing_dataset(tmp_path, capfd):
+    pytest.importorskip("torch")
+    from specdepth.cli.main import main
+
+    rc = main(["train-classifier", "--data", str(tmp_path / "nowhere"), "--val", str(tmp_path), "-o",
+               str(tmp_path / "c.onnx")])
+    err = capfd.readouterr().err
+    assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1 and "nowhere" in err
+    assert not (tmp_path / "c.onnx").exists()

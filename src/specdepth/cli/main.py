@@ -14,10 +14,11 @@ from collections.abc import Callable
 
 from specdepth import __version__
 from specdepth.cli import (capture, complete, demo, eval_nets, evaluate, export_onnx, generate, material, sensor, show,
-                           train)
+                           train, train_classifier)
 from specdepth.errors import InputError
 
-COMMANDS = (complete, capture, demo, generate, sensor, show, train, export_onnx, eval_nets, evaluate, material)
+COMMANDS = (complete, capture, demo, generate, sensor, show, train, train_classifier, export_onnx, eval_nets, evaluate,
+            material)
 
 
 class CommandParser(argparse.ArgumentParser):

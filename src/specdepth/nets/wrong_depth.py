@@ -6,8 +6,9 @@ wrong (> :data:`specdepth.truth.WRONG_DEPTH_M` from the truth). Each scene gives
 ``pixels_per_scene`` pixels, half drawn from all its pixels with raw depth and half from its
 objects' (the objects are where the camera fails). The perceptron is trained by binary
 cross-entropy with Adam; the epoch kept is the one with the lowest validation loss. The weights
-are a safetensors file beside the network they were trained on (``<network>.wrong-depth.safetensors``:
-the features come from that network's heads), its card in the metadata.
+are an ONNX graph beside the network they were trained on (``<network>.wrong-depth.onnx``: the
+features come from that network's heads), its card in the metadata. ``specdepth
+train-classifier`` runs :func:`train`.
 """
 
 from __future__ import annotations
@@ -25,13 +26,10 @@ from specdepth.nets.card import WRONG_DEPTH_SUFFIX
 from specdepth.nets.runs import seed_for
 from specdepth.truth import WRONG_DEPTH_M
 
-SUFFIX = WRONG_DEPTH_SUFFIX
-
-
 def model_path(network_weights: str | Path) -> Path:
     """Where the classifier trained on ``network_weights``' heads lives: beside it."""
     p = Path(network_weights)
-    return p.with_name(p.name.split(".")[0] + SUFFIX)
+    return p.with_name(p.name.split(".")[0] + WRONG_DEPTH_SUFFIX)
 
 
 class WrongDepthClassifier:
@@ -214,33 +212,3 @@ def roc_auc(score: np.ndarray, label: np.ndarray) -> float:
     if not n1 or not n0:
         return math.nan
     return float((ranks[label].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-
-    from specdepth.nets.card import WEIGHTS_DIR
-
-    default_net = WEIGHTS_DIR / "joint-unet-tu-tf_efficientnet_lite0.onnx"
-    p = argparse.ArgumentParser(prog="python -m specdepth.nets.wrong_depth", description=__doc__.split("\n\n")[0])
-    p.add_argument("--data", required=True, help="training scenes (specdepth generate --sensor)")
-    p.add_argument("--val", required=True, help="validation scenes (the epoch is chosen on them)")
-    p.add_argument("--network", default=str(default_net), help="the network whose heads the features read")
-    p.add_argument("-o", "--output", default=None, help=f"weights file (default: beside the network, *{SUFFIX})")
-    p.add_argument("--pixels-per-scene", type=int, default=6000)
-    p.add_argument("--hidden", type=int, default=32)
-    p.add_argument("--epochs", type=int, default=12)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None)
-    args = p.parse_args(argv)
-    config = WrongDepthTrainConfig(data=args.data, val=args.val, output=args.output or str(model_path(args.network)),
-                                   network=args.network, pixels_per_scene=args.pixels_per_scene, hidden=args.hidden,
-                                   epochs=args.epochs, seed=args.seed, threads=args.threads)
-    card = train(config, progress=lambda: print(".", end="", flush=True))
-    print(f"\nsaved {config.output}: epoch {card['epoch']}, val AUC {card['val_auc']:.4f} "
-          f"(reliability head alone {card['val_auc_reliability_head']:.4f})")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
