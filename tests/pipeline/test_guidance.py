@@ -72,7 +72,7 @@ def test_predicted_normals_skip_step_b_unless_asked(predictor):
     thesis_config = CorrectionConfig(removal="thesis")
     default = correct_frame(scene.color, scene.raw_depth, scene.intrinsics, thesis_config, predictor=predictor)
     assert default.cleanup.counts["normal_angle"] == 0 and not default.config.cleanup.remove_normal_disagreement
-    assert set(default.timings) == {"networks", "removal", "optimisation", "total"}
+    assert set(default.timings) == {"networks", "wrong_depth_classifier", "removal", "optimisation", "total"}
     thesis = correct_frame(scene.color, scene.raw_depth, scene.intrinsics,
                            replace(thesis_config, normals_step_on_predicted=True), predictor=predictor)
     assert thesis.cleanup.counts["normal_angle"] > 0

@@ -57,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(args) if args.correct else None
     scale = network_scale_arg(args.network_scale)
+    if config is not None:
+        from specdepth.pipeline.guidance import check_card_heads
+
+        check_card_heads(args.weights, config.needed_heads(), f"--removal {config.removal}")
     if args.from_bag is not None and not args.from_bag.is_file():
         raise InputError(f"{args.from_bag}: file not found; expected a RealSense recording (.bag)")
     out = prepare_output_dir(args.output, [p for p in [args.from_bag] if p], ())
