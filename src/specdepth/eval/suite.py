@@ -207,6 +207,7 @@ def check_targets(datasets: dict) -> list[dict]:
                 total <= LATENCY_TARGETS_S[size])
     return rows
 
+
 def run_suite(datasets: list[DatasetSpec], out_dir: str | Path, evaluator: Evaluator, figures: int = 3,
               progress: Callable[[str, str], None] | None = None, context: dict | None = None) -> dict:
     """Evaluate every dataset, write ``metrics.json`` and ``report.md`` into ``out_dir`` (which
