@@ -35,7 +35,8 @@ class CompletionResult:
     smoothness term and shrinks them towards 0 m when their normals disagree. (Such regions
     without normals are filled by smoothness alone, which is well defined, and are not counted.)
     Found by the multigrid solver (None with the direct one). ``unanchored_filled``: their depth
-    was taken from the completion without boundaries (:func:`complete_depth`'s ``fill_unanchored``).
+    was taken from the energy without boundaries given their surroundings (:func:`complete_depth`'s
+    ``fill_unanchored``).
     """
 
     depth: np.ndarray
@@ -115,9 +116,10 @@ def complete_depth(depth: np.ndarray, normals: np.ndarray, boundary: np.ndarray 
     boundary: (H, W) probability of a depth boundary in [0, 1], or None;
     intrinsics: of the depth's resolution; data_confidence, normal_confidence: (H, W) factors in
     [0, 1] on each pixel's data and normal rows (:mod:`specdepth.depth.energy`), None = 1.
-    ``fill_unanchored`` (multigrid): regions no observed depth reaches take the depth of the
-    same completion without boundaries, which joins them to their surroundings through the
-    normal term, instead of the energy's near-0 m. Returns depth for every pixel, float32 metres.
+    ``fill_unanchored`` (multigrid): regions no observed depth reaches take the minimiser of the
+    same energy without boundaries over their pixels, the rest held fixed
+    (:func:`solve_given_surroundings`), which joins them to their surroundings through the normal
+    term, instead of the energy's near-0 m. Returns depth for every pixel, float32 metres.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")

@@ -36,8 +36,8 @@ class CorrectionConfig:
     from the caller. Off by default: the thesis's 30° test assumes normals that are "almost
     always" within 30° of the truth; the network's are not, and on validation scenes the step
     removed more correct object depth than wrong (docs/pipeline/notes.md). ``fill_unanchored``:
-    regions no observed depth reaches take the boundary-free completion's depth
-    (:func:`specdepth.depth.complete.complete_depth`).
+    regions no observed depth reaches take the boundary-free energy's depth given their
+    surroundings (:func:`specdepth.depth.complete.complete_depth`).
     """
 
     removal: str = "learned"
