@@ -11,7 +11,8 @@ import pytest
 
 from specdepth.depth.wrong_depth import FEATURES
 from specdepth.errors import InputError
-from specdepth.nets.wrong_depth import WrongDepthClassifier, export_onnx, roc_auc
+from specdepth.metrics.reliability import roc_auc
+from specdepth.nets.wrong_depth import WrongDepthClassifier, export_onnx
 from specdepth.scene.analytic import make_tabletop_scene
 
 

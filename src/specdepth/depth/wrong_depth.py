@@ -43,6 +43,7 @@ HEADS = ("reliability", "transparent", "confidence")
 REFERENCE_FX_PX = 307.5
 _MEDIAN_PX, _HOLE_WINDOW_PX, _HIGHLIGHT_PX = 5, 9, 5
 
+
 def _odd(size: float) -> int:
     n = max(3, int(round(size)))
     return n if n % 2 else n + 1

@@ -20,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from specdepth.depth.wrong_depth import FEATURES, pixel_features
+from specdepth.depth.wrong_depth import FEATURES, HEADS, pixel_features
 from specdepth.errors import InputError
+from specdepth.metrics.reliability import roc_auc
 from specdepth.nets.card import WRONG_DEPTH_SUFFIX
 from specdepth.nets.runs import seed_for
 from specdepth.truth import WRONG_DEPTH_M
+
 
 def model_path(network_weights: str | Path) -> Path:
     """Where the classifier trained on ``network_weights``' heads lives: beside it."""
@@ -156,7 +158,7 @@ def train(config: WrongDepthTrainConfig, progress=None) -> dict:
     from specdepth.nets.predict import load_predictor
 
     predictor = load_predictor(Path(config.network), threads=config.threads)
-    missing = sorted({"reliability", "transparent", "confidence"} - set(predictor.outputs))
+    missing = sorted(set(HEADS) - set(predictor.outputs))
     if missing:
         raise InputError(f"{config.network}: the network has no {', '.join(missing)} head(s): the classifier reads them")
     x_train, y_train = dataset_samples(config.data, predictor, config.pixels_per_scene, config.seed, progress)
@@ -200,15 +202,3 @@ def train(config: WrongDepthTrainConfig, progress=None) -> dict:
     card["val_auc_reliability_head"] = roc_auc(x_val[:, FEATURES.index("reliability_logit")], y_val)
     export_onnx(best[1], mean.astype(np.float64), std.astype(np.float64), card, config.output)
     return card
-
-
-def roc_auc(score: np.ndarray, label: np.ndarray) -> float:
-    """Area under the ROC curve (the Mann-Whitney statistic; ties broken by order)."""
-    order = np.argsort(score, kind="stable")
-    ranks = np.empty(len(score))
-    ranks[order] = np.arange(1, len(score) + 1)
-    n1 = int(label.sum())
-    n0 = len(label) - n1
-    if not n1 or not n0:
-        return math.nan
-    return float((ranks[label].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
