@@ -49,12 +49,12 @@ class WrongDepthClassifier:
             self.session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
         except Exception as err:  # ORT raises its own exception types for unreadable graphs
             raise InputError(f"{self.path}: not a wrong-depth classifier ({err}); retrain it "
-                             "(python -m specdepth.nets.wrong_depth)") from None
+                             "(specdepth train-classifier)") from None
         meta = self.session.get_modelmeta().custom_metadata_map
         self.card = json.loads(meta.get("card", "{}"))
         if self.card.get("features") != list(FEATURES):
             raise InputError(f"{self.path}: trained on the features {self.card.get('features')}, this version "
-                             f"computes {list(FEATURES)}: retrain it (python -m specdepth.nets.wrong_depth)")
+                             f"computes {list(FEATURES)}: retrain it (specdepth train-classifier)")
 
     def predict(self, features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """float32 (H, W) probability that the raw depth is wrong, from (F, H, W) features; only
