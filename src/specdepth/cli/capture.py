@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     out = prepare_output_dir(args.output, [p for p in [args.from_bag] if p], ())
     if config is not None:
         compile_kernels()
-    predictor = load_guidance(args.weights, scale, args.threads, config) if args.correct else None
+    predictor = load_guidance(args.weights, scale, args.threads) if args.correct else None
     saved = []
     with open_camera(args.width, args.height, args.fps, args.serial, args.from_bag) as (pipeline, profile):
         source = str(args.from_bag) if args.from_bag else "RealSense camera"

@@ -253,17 +253,14 @@ def compile_kernels() -> None:
         _kernels.warm_up()
 
 
-def load_guidance(weights: Path | None = None, scale: str | float = "matched", threads: int | None = None,
-                  config: CorrectionConfig | None = None) -> GuidancePredictor:
-    """The networks; InputError when they lack a head that ``config``'s removal reads."""
+def load_guidance(weights: Path | None = None, scale: str | float = "matched",
+                  threads: int | None = None) -> GuidancePredictor:
+    """The networks (their heads are checked from the model card before: ``check_card_heads``)."""
     from specdepth.cli.console import stage
     from specdepth.pipeline import GuidancePredictor
 
     with stage(f"loading the networks ({(weights or 'shipped weights')})"):
-        predictor = GuidancePredictor(weights, scale=scale, threads=threads)
-    if config is not None:
-        predictor.check_heads(config.needed_heads(), f"--removal {config.removal}")
-    return predictor
+        return GuidancePredictor(weights, scale=scale, threads=threads)
 
 
 def print_summary(report: dict, out_dir: Path) -> None:
@@ -336,8 +333,7 @@ def run(args: argparse.Namespace) -> int:
                                                                        args.scale_intrinsics)
     compile_kernels()
     given = normals is not None and boundaries is not None
-    predictor = None if given and not config.needed_heads() else load_guidance(args.weights, scale, args.threads,
-                                                                                config)
+    predictor = None if given and not config.needed_heads() else load_guidance(args.weights, scale, args.threads)
     report = correct_and_write(color, depth, intrinsics, args.output, config, predictor, report, normals, boundaries,
                                source=files["depth"])
     print_summary(report, args.output)
@@ -360,7 +356,7 @@ def run_bag(args: argparse.Namespace, config: CorrectionConfig, scale: str | flo
                              warmup_frames=args.warmup_frames)
     with recording:
         compile_kernels()
-        predictor = load_guidance(args.weights, scale, args.threads, config)
+        predictor = load_guidance(args.weights, scale, args.threads)
         for frame in recording:
             frame_dir = prepare_output_dir(out / f"frame_{frame.index:06d}", [], ()) if args.all else out
             check_has_depth(frame.depth, f"{args.bag} frame {frame.index}")
@@ -402,7 +398,7 @@ def run_frames(args: argparse.Namespace, config: CorrectionConfig, scale: str | 
     console.print(f"{len(folders)} frames in {args.data}; {len(folders) - len(todo)} already done")
     if todo:
         compile_kernels()
-    predictor = load_guidance(args.weights, scale, args.threads, config) if todo else None
+    predictor = load_guidance(args.weights, scale, args.threads) if todo else None
     with progress_bar(len(todo), "correcting frames") as advance:
         for folder in todo:
             frame_out = prepare_output_dir(out / folder.name, folder.paths(), OUTPUT_FILES)

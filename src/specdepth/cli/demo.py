@@ -75,12 +75,14 @@ def run(args: argparse.Namespace) -> int:
     from specdepth.io import read_depth
     from specdepth.io.jsonfile import write_json
     from specdepth.pipeline import CorrectionConfig, correct_depth, correct_frame
+    from specdepth.pipeline.guidance import check_card_heads
 
     out = prepare_output_dir(args.output, [], ())
     sources = generator_sources(DEMO_DATA, dataset="demo")
     compile_kernels()
     config = CorrectionConfig()
-    predictor = load_guidance(threads=args.threads, config=config)
+    check_card_heads(None, config.needed_heads(), f"--removal {config.removal}")
+    predictor = load_guidance(threads=args.threads)
     per_frame, figures = [], []
     with progress_bar(len(sources), "correcting the example frames") as advance:
         for source in sources:

@@ -107,24 +107,19 @@ def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR)
 
 
-def check_heads(weights: Path, heads, needed: tuple[str, ...], what: str) -> None:
-    """InputError naming the heads of ``needed`` not among ``heads`` (the outputs of the network
-    ``weights``), which ``what`` needs."""
-    missing = sorted(set(needed) - set(heads))
-    if missing:
-        raise InputError(f"{weights}: the network has no {', '.join(missing)} head(s), which {what} needs; "
-                         "--removal thesis works without them")
-
-
 def check_card_heads(weights: str | Path | None, needed: tuple[str, ...], what: str) -> None:
-    """:func:`check_heads` from the model card alone (cheap: before any input is read or any
-    network loaded); ``weights`` None = the shipped network."""
+    """InputError naming the heads of ``needed`` that the network ``weights`` (None = the shipped
+    one) lacks, which ``what`` needs; from its model card alone, so cheap enough to run before
+    any input is read or any network loaded."""
     if not needed:
         return
     from specdepth.nets.card import card_heads, read_card
 
     path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
-    check_heads(path, card_heads(read_card(path)), needed, what)
+    missing = sorted(set(needed) - set(card_heads(read_card(path))))
+    if missing:
+        raise InputError(f"{path}: the network has no {', '.join(missing)} head(s), which {what} needs; "
+                         "--removal thesis works without them")
 
 
 class GuidancePredictor:
@@ -161,15 +156,6 @@ class GuidancePredictor:
         card ``pipeline.boundary_threshold``); None: Otsu's threshold of each map."""
         value = (self.predictor.card.get("pipeline") or {}).get("boundary_threshold")
         return None if value is None else float(value)
-
-    @property
-    def heads(self) -> tuple[str, ...]:
-        """The network's outputs ("normals", "boundary" and its extra heads)."""
-        return tuple(self.predictor.outputs)
-
-    def check_heads(self, needed: tuple[str, ...], what: str) -> None:
-        """InputError naming the heads of ``needed`` this network lacks (``what`` needs them)."""
-        check_heads(self.weights, self.heads, needed, what)
 
     @property
     def needs_depth(self) -> bool:
