@@ -199,17 +199,18 @@ class Evaluator:
         t0 = time.perf_counter()
         guidance = self.guide(frame.color, frame.intrinsics, frame.raw)
         timings["networks"] = time.perf_counter() - t0
-        head_extras = dict(guidance.extras)
+        head_extras = dict(guidance.extras)  # the network's own reliability head, not the classifier's map
         if "reliability_head" in head_extras:
             head_extras["reliability"] = head_extras["reliability_head"]
-        sources = {"predicted": (guidance.normals, guidance.boundaries), "predicted, head": (guidance.normals, guidance.boundaries),
-                   "true": (frame.true_normals, frame.true_boundaries),
-                   "true normals": (frame.true_normals, guidance.boundaries)}
+        sources = {"predicted": (guidance.normals, guidance.boundaries, guidance.extras),
+                   "predicted, head": (guidance.normals, guidance.boundaries, head_extras),
+                   "true": (frame.true_normals, frame.true_boundaries, guidance.extras),
+                   "true normals": (frame.true_normals, guidance.boundaries, guidance.extras)}
         for key, (config, source) in self.variants.items():
-            normals, boundaries = sources[source]
-            if source.startswith("predicted"):
+            normals, boundaries, extras = sources[source]
+            predicted = normals is guidance.normals
+            if predicted:
                 config = config.for_predicted_normals()
-            extras = head_extras if source == "predicted, head" else guidance.extras
             result = correct_depth(frame.raw, normals, boundaries, frame.intrinsics, config, extras)
             maps[key] = result.completed
             if key == "full":
@@ -222,7 +223,7 @@ class Evaluator:
                 unanchored[key] = {region: float(result.completion.unanchored[frame.regions[region]].mean())
                                    if frame.regions[region].any() else None for region in ("all", "objects")}
             t = dict(result.timings)
-            if source.startswith("predicted"):
+            if predicted:
                 t["total"] += timings["networks"]
             timings[key] = t
         metrics = {m.key: region_metrics(maps[m.key], frame, m.sparse) for m in METHODS}
