@@ -85,9 +85,6 @@ class LearnedConfidences:
     dropped: np.ndarray
     transparent: np.ndarray
 
-    def counts(self) -> dict[str, int]:
-        return {"dropped": int(self.dropped.sum()), "transparent": int(self.transparent.sum())}
-
 
 def expected_angle(kappa: np.ndarray) -> np.ndarray:
     """The angular error (radians) at which the aleatoric normal loss of Bae et al. (ICCV 2021,

@@ -106,8 +106,8 @@ class CorrectionResult:
                     "boundary_threshold": self.cleanup.boundary_threshold, "skipped": self.removal_skipped}
         if self.confidences is not None:
             c = self.confidences
-            return {"kind": "learned", "pixels_dropped": c.counts()["dropped"],
-                    "pixels_transparent": c.counts()["transparent"],
+            return {"kind": "learned", "pixels_dropped": int(c.dropped.sum()),
+                    "pixels_transparent": int(c.transparent.sum()),
                     "mean_data_confidence_on_kept": _mean_on(c.data, self.cleaned > 0),
                     "mean_normal_confidence": None if c.normals is None else round(float(c.normals.mean()), 4),
                     "skipped": self.removal_skipped}
