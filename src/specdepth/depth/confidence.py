@@ -40,10 +40,11 @@ HEADS = {"use_reliability": "reliability", "use_transparent": "transparent", "us
 class LearnedRemovalConfig:
     """Settings of :func:`learned_confidences` (chosen on validation scenes, docs/pipeline/notes.md).
 
-    use_*: which heads take part (the ablations switch one off); transparent_threshold: probability above which a pixel is transparent;
-    transparent_trust: reliability below which raw depth inside the transparent mask is kept;
-    confidence_angle_deg: theta_0 of the normal weight, degrees.
-    reliability_midpoint, reliability_steepness: tau and s of the data weight (see the module docstring).
+    use_*: which heads take part (the ablations switch one off); reliability_midpoint,
+    reliability_steepness: tau and s of the data weight (see the module docstring);
+    transparent_threshold: probability above which a pixel is transparent; transparent_trust:
+    reliability below which raw depth inside the transparent mask is kept; confidence_angle_deg:
+    theta_0 of the normal weight, degrees.
     """
 
     use_reliability: bool = True
